@@ -1,0 +1,174 @@
+"""Delayed-rollout collection: torchrl collectors reduced to one record per finished episode."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+from torchrl.collectors import Collector, MultiSyncCollector
+from torchrl.envs import EnvBase
+from tqdm.auto import tqdm
+
+
+@dataclass
+class EpisodeRecord:
+    """What one finished episode under the delayed executor gave."""
+
+    slot: int
+    """Which env copy (row of the collected batch) ran it."""
+    index: int
+    """Its rank among the episodes of that slot (0 = the slot's first episode)."""
+    success: bool | None
+    """``("next", "success")`` at the last step, or None if the env has no success entry."""
+    episode_return: float
+    length: int
+    starved_steps: int
+    delays: list[int] = field(default_factory=list)
+    """The delay of every request of the episode, in order (the first is 0)."""
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+class EpisodeReducer:
+    """Turns a stream of collector batches ``[*rows, T]`` into :class:`EpisodeRecord` s.
+
+    Each row is one env copy; its partial episode carries over from one batch to the next.
+    Only the first ``per_slot`` episodes of each row are kept, so that fast-ending
+    episodes are not over-represented (collecting "the first N episodes to finish" would
+    favour short, often failed or lucky, episodes).
+    """
+
+    def __init__(self, per_slot: int, success_key=("next", "success"), request_key="request",
+                 delay_key=("pending", "delay"), starved_key=("next", "executor", "starved_steps")):
+        self.per_slot = per_slot
+        self.success_key, self.request_key = success_key, request_key
+        self.delay_key, self.starved_key = delay_key, starved_key
+        self.records: list[EpisodeRecord] = []
+        self._open: dict[int, dict] = {}
+        self._finished: dict[int, int] = {}
+
+    def full(self, num_slots: int) -> bool:
+        return len(self._finished) == num_slots and all(n >= self.per_slot for n in self._finished.values())
+
+    def add(self, batch: TensorDictBase) -> int:
+        """Consumes a batch; returns how many kept episodes it finished."""
+        batch = batch.reshape(-1, batch.shape[-1])
+        done = batch["next", "done"].reshape(batch.shape).cpu()
+        reward = batch["next", "reward"].reshape(*batch.shape, -1).sum(-1).double().cpu()
+        request = batch[self.request_key].reshape(batch.shape).cpu()
+        delay = batch[self.delay_key].reshape(batch.shape).cpu()
+        starved = batch[self.starved_key].reshape(batch.shape).cpu()
+        has_success = self.success_key in batch.keys(True)
+        success = batch[self.success_key].reshape(batch.shape).cpu() if has_success else None
+        kept = 0
+        for row in range(batch.shape[0]):
+            self._finished.setdefault(row, 0)
+            start = 0
+            ends = done[row].nonzero().flatten().tolist()
+            for end in [*ends, None]:
+                stop = batch.shape[1] if end is None else end + 1
+                acc = self._open.setdefault(row, {"return": 0.0, "length": 0, "delays": []})
+                acc["return"] += float(reward[row, start:stop].sum())
+                acc["length"] += stop - start
+                acc["delays"] += delay[row, start:stop][request[row, start:stop]].tolist()
+                if end is not None:
+                    del self._open[row]
+                    if self._finished[row] < self.per_slot:
+                        self.records.append(
+                            EpisodeRecord(
+                                slot=row,
+                                index=self._finished[row],
+                                success=bool(success[row, end]) if has_success else None,
+                                episode_return=acc["return"],
+                                length=acc["length"],
+                                starved_steps=int(starved[row, end]),
+                                delays=acc["delays"],
+                            )
+                        )
+                        kept += 1
+                    self._finished[row] += 1
+                start = stop
+        return kept
+
+
+def collect_episodes(
+    create_env_fn: Callable[[], EnvBase],
+    policy: TensorDictModuleBase | Callable,
+    episodes: int,
+    *,
+    num_workers: int = 1,
+    steps_per_batch: int = 64,
+    seed: int = 0,
+    progress: bool = True,
+    description: str = "episodes",
+) -> list[EpisodeRecord]:
+    """Runs ``policy`` on delayed envs with torchrl collectors until ``episodes`` have finished.
+
+    Args:
+        create_env_fn: builds one (possibly batched) env with a ``DelayedActionChunk``.
+        policy: the actor; it sees the executor's entries and writes ``"action_chunk"``.
+        episodes: number of episode records to return.
+
+    Keyword Args:
+        num_workers: 1 uses :class:`~torchrl.collectors.Collector` in this process; more uses
+            :class:`~torchrl.collectors.MultiSyncCollector` over that many processes.
+        steps_per_batch: control steps per env copy in one collected batch.
+        seed: seeds the envs (and thus the executor's delays and any action noise).
+        progress: show a progress bar.
+
+    Returns:
+        ``episodes`` records: the first episode of every env copy, then the second, and so on.
+
+    Examples:
+        >>> from rapac_rl.envs import make_env
+        >>> from rapac_rl.policies.scripted import PendulumChunkPlanner
+        >>> from torchrl.envs import TransformedEnv
+        >>> from rapac_rl.transforms import DelayedActionChunk
+        >>> make = lambda: TransformedEnv(make_env("gym/Pendulum-v1", num_envs=4),
+        ...                               DelayedActionChunk(8, 4, delay=2))
+        >>> records = collect_episodes(make, PendulumChunkPlanner(horizon=8), episodes=4, progress=False)
+        >>> len(records), records[0].length, records[0].delays[:3]
+        (4, 200, [0, 2, 2])
+    """
+    probe = create_env_fn()
+    envs_per_worker = probe.batch_size.numel()
+    probe.close(raise_if_closed=False)
+    slots = envs_per_worker * num_workers
+    frames = steps_per_batch * slots
+    if num_workers == 1:
+        collector = Collector(
+            create_env_fn, policy, frames_per_batch=frames, total_frames=-1,
+            auto_register_policy_transforms=False,
+        )
+    else:
+        collector = MultiSyncCollector(
+            [create_env_fn] * num_workers, policy, frames_per_batch=frames, total_frames=-1,
+            auto_register_policy_transforms=False,
+        )
+    collector.set_seed(seed)
+    reducer = EpisodeReducer(per_slot=math.ceil(episodes / slots))
+    bar = tqdm(total=reducer.per_slot * slots, desc=description, disable=not progress, leave=False)
+    try:
+        for batch in collector:
+            bar.update(reducer.add(batch))
+            if reducer.full(slots):
+                break
+    finally:
+        bar.close()
+        collector.shutdown()
+    records = sorted(reducer.records, key=lambda r: (r.index, r.slot))
+    return records[:episodes]
+
+
+def success_rate(records: list[EpisodeRecord]) -> tuple[float, float]:
+    """Mean success and its standard error over ``records``."""
+    values = torch.tensor([float(r.success) for r in records], dtype=torch.float64)
+    if values.numel() == 0:
+        raise ValueError("no episodes to average")
+    mean = float(values.mean())
+    return mean, math.sqrt(mean * (1 - mean) / values.numel())

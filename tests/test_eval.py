@@ -1,0 +1,62 @@
+"""``python -m rapac_rl.eval``: real delayed rollouts, a results file that resumes, a plot."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from rapac_rl.eval import main, parse_int_list
+from rapac_rl.results import ResultStore, summarize
+
+
+def run_eval(out, *extra):
+    return main(["--delays", "0,4", "--seeds", "0", "--episodes", "4", "--num-envs", "2",
+                 "--methods", "naive,pending-aware", "--out", str(out), *extra])
+
+
+def test_eval_writes_results_and_plot_and_resumes(tmp_path, capsys):
+    assert run_eval(tmp_path) == 0
+    records = json.loads((tmp_path / "results.json").read_text())
+    assert {(r["method"], r["delay"]) for r in records} == {(m, d) for m in ("naive", "pending-aware") for d in (0, 4)}
+    for r in records:
+        assert r["episodes"] == 4 and r["task"] == "gym/Pendulum-v1" and 0 <= r["success_rate"] <= 1
+        assert r["checkpoint"] is None
+    assert (tmp_path / "success_vs_delay.png").stat().st_size > 0
+    first = capsys.readouterr().out
+    assert "pending-aware" in first and "d=4" in first
+
+    before = (tmp_path / "results.json").read_text()
+    assert run_eval(tmp_path) == 0
+    assert "4 already in" in capsys.readouterr().out
+    assert (tmp_path / "results.json").read_text() == before
+
+
+def test_result_store_replaces_a_cell_and_summary_averages_tasks_within_seed(tmp_path):
+    store = ResultStore(tmp_path / "r.json")
+    for task, seed, rate in [("a", 0, 1.0), ("b", 0, 0.0), ("a", 1, 0.5), ("b", 1, 0.5), ("a", 1, 0.7)]:
+        store.add({"task": task, "method": "m", "delay": 0, "seed": seed, "episodes": 10, "success_rate": rate})
+    assert len(ResultStore(tmp_path / "r.json").records) == 4
+    summary = summarize(store.records)
+    assert summary[("mean", "m", 0)]["mean"] == pytest.approx((0.5 + 0.6) / 2)
+    assert summary[("a", "m", 0)]["seeds"] == 2
+
+
+def test_bad_arguments_fail_clearly(tmp_path):
+    with pytest.raises(SystemExit, match="unknown method"):
+        run_eval(tmp_path, "--methods", "rapac")
+    with pytest.raises(SystemExit, match=r"--delays must lie in 0..execute=4, got \[5\]"):
+        main(["--delays", "5", "--out", str(tmp_path)])
+    with pytest.raises(Exception, match="expected integers"):
+        parse_int_list("zero")
+
+
+def test_help_is_fast_and_complete():
+    out = subprocess.run([sys.executable, "-m", "rapac_rl.eval", "--help"], capture_output=True, text=True, check=True)
+    assert "--delays" in out.stdout and "--seeds" in out.stdout
+    assert "torch" not in subprocess.run(
+        [sys.executable, "-c", "import sys, rapac_rl.eval; print(' '.join(sys.modules))"],
+        capture_output=True, text=True, check=True,
+    ).stdout.split()

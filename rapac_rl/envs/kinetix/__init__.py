@@ -1,0 +1,51 @@
+"""The 12 Kinetix levels of the RTC benchmark, re-created with pymunk.
+
+Scenes ship with the package (``scenes/<level>.json``); :func:`make_kinetix_env` builds
+a natively batched torchrl env (``rapac_rl.envs.make_env("kinetix/<level>")`` calls it),
+:func:`register_gym_envs` registers single gymnasium envs. See ``docs/kinetix.md``.
+
+Example:
+    >>> from rapac_rl.envs import make_env
+    >>> env = make_env("kinetix/h17_unicycle", num_envs=8, seed=0)
+    >>> td = env.rand_step(env.reset())
+    >>> td["next", "success"].shape
+    torch.Size([8, 1])
+"""
+
+from __future__ import annotations
+
+from .batch import SceneBatch
+from .builder import ScenePlan, build_space, plan_scene
+from .env import KinetixEnv
+from .gym_env import KinetixGymEnv, register_gym_envs
+from .observation import FEATURES, EntityObservation
+from .render import render_scene
+from .scene import Role, Scene, load_scene
+
+LEVELS = (
+    "grasp_easy", "catapult", "cartpole_thrust", "hard_lunar_lander", "mjc_half_cheetah",
+    "mjc_swimmer", "mjc_walker", "h17_unicycle", "chain_lander", "catcher_v3", "trampoline",
+    "car_launch",
+)
+
+
+def make_kinetix_env(level: str, num_envs: int = 1, seed: int | None = None,
+                     **kwargs) -> KinetixEnv:
+    """Builds the torchrl env of ``level`` with ``num_envs`` copies.
+
+    Keyword arguments go to :class:`KinetixEnv` (``action_noise``, ``dense_reward``,
+    ``max_steps``, ``device``).
+    """
+    if level not in LEVELS:
+        raise ValueError(f"unknown Kinetix level {level!r}; expected one of {LEVELS}")
+    env = KinetixEnv(level, num_envs=num_envs, **kwargs)
+    if seed is not None:
+        env.set_seed(seed)
+    return env
+
+
+__all__ = [
+    "LEVELS", "make_kinetix_env", "KinetixEnv", "KinetixGymEnv", "register_gym_envs",
+    "SceneBatch", "ScenePlan", "Scene", "Role", "plan_scene", "build_space", "load_scene",
+    "render_scene", "EntityObservation", "FEATURES",
+]

@@ -38,10 +38,7 @@ def list_envs() -> list[str]:
     """Every environment name ``make_env`` accepts."""
     names = []
     for family, (module_name, _, tasks_attr) in _FAMILIES.items():
-        try:
-            module = importlib.import_module(module_name)
-        except ImportError:
-            continue
+        module = importlib.import_module(module_name)
         names += [f"{family}/{task}" for task in getattr(module, tasks_attr)]
     return names
 

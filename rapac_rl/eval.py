@@ -46,6 +46,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--num-envs", type=int, default=25, help="env copies per worker (default: %(default)s)")
     parser.add_argument("--workers", type=int, default=1, help="collector processes; >1 uses MultiSyncCollector (default: %(default)s)")
     parser.add_argument("--out", type=Path, default=None, help="output folder (default: runs/eval/<task>)")
+    parser.add_argument("--ablation", action="store_true",
+                        help="run the cumulative variants of the paper's Table I instead of --methods and print that table")
     return parser
 
 
@@ -59,13 +61,15 @@ def main(argv: list[str] | None = None) -> int:
     from tqdm.auto import tqdm
 
     from rapac_rl.envs import make_env
-    from rapac_rl.methods import methods_for
-    from rapac_rl.results import ResultStore, format_table, plot_success_vs_delay, standard_error, summarize
+    from rapac_rl.methods import ablation_rows, methods_for
+    from rapac_rl.results import (
+        ResultStore, format_ablation_table, format_table, plot_success_vs_delay, standard_error, summarize,
+    )
     from rapac_rl.rollouts import collect_episodes, success_rate
     from rapac_rl.transforms import DelayedActionChunk
 
     available = methods_for(args.task)
-    names = [m for m in args.methods.split(",") if m]
+    names = [m for _, m in ablation_rows(args.task)] if args.ablation else [m for m in args.methods.split(",") if m]
     unknown = [m for m in names if m not in available]
     if unknown:
         raise SystemExit(f"unknown method(s) {unknown} for {args.task}; available: {sorted(available)}")
@@ -103,6 +107,12 @@ def main(argv: list[str] | None = None) -> int:
     wanted = [r for r in store.records if r["task"] == args.task and r["method"] in names and r["delay"] in args.delays and r["seed"] in args.seeds]
     summary = summarize(wanted)
     print(format_table(summary, args.delays))
+    if args.ablation:
+        delays = sorted(args.delays)
+        low, high = delays[: (len(delays) + 1) // 2], delays[(len(delays) + 1) // 2 :]
+        if not high:
+            raise SystemExit(f"--ablation needs at least two delays, got {delays}")
+        print(format_ablation_table(wanted, ablation_rows(args.task), low, high, sorted({delays[0], low[-1], delays[-1]})))
     plot = out / "success_vs_delay.png"
     plot_success_vs_delay(summary, args.task, plot, f"{args.task} (H={args.horizon}, K={args.execute})")
     print(f"results: {store.path}\nplot: {plot}")

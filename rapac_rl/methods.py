@@ -36,6 +36,19 @@ PENDULUM_METHODS = {
 }
 
 
+PENDULUM_ABLATION = [
+    ("Naive", "naive"),
+    ("+ response-aligned target", "response-blind"),
+    ("+ pending-action sequence", "pending-aware"),
+]
+
+
+def ablation_rows(task: str) -> list[tuple[str, str]]:
+    """The cumulative rows of the paper's Table I available on ``task``: (label, method)."""
+    methods_for(task)
+    return PENDULUM_ABLATION
+
+
 def methods_for(task: str) -> dict[str, Method]:
     """The methods available on ``task``."""
     if task == "gym/Pendulum-v1":

@@ -135,3 +135,54 @@ def plot_success_vs_delay(summary: dict, task: str, path: Path, title: str) -> N
     fig.savefig(tmp)
     plt.close(fig)
     os.replace(tmp, path)
+
+
+def delay_range_average(records: list[dict], method: str, delays: list[int]) -> dict[int, float]:
+    """Per seed: the success rate averaged equally over every task and the given delays.
+
+    Only seeds that have every (task, delay) cell of ``method`` count.
+    """
+    rows = [r for r in records if r["method"] == method and r["delay"] in delays]
+    tasks = {r["task"] for r in rows}
+    by_seed: dict[int, dict[tuple, float]] = defaultdict(dict)
+    for r in rows:
+        by_seed[r["seed"]][(r["task"], r["delay"])] = r["success_rate"]
+    need = len(tasks) * len(set(delays))
+    return {s: statistics.fmean(cells.values()) for s, cells in by_seed.items() if len(cells) == need}
+
+
+def format_ablation_table(
+    records: list[dict], rows: list[tuple[str, str]], low: list[int], high: list[int], selected: list[int]
+) -> str:
+    """The paper's Table I layout: delay-range averages and selected delays, in percent.
+
+    Args:
+        rows: (label, method) in table order.
+        low, high: the two halves of the delay range; their union is "Overall".
+        selected: representative delays shown on their own.
+    """
+    ranges = [
+        (f"Low ({low[0]}-{low[-1]})", low),
+        (f"High ({high[0]}-{high[-1]})", high),
+        (f"Overall ({low[0]}-{high[-1]})", low + high),
+        *[(f"d={d}", [d]) for d in selected],
+    ]
+    width = max(len(label) for label, _ in rows) + 2
+    lines = ["Method".ljust(width) + "".join(name.rjust(16) for name, _ in ranges)]
+    seeds_seen = set()
+    for label, method in rows:
+        cells = []
+        for _, delays in ranges:
+            per_seed = delay_range_average(records, method, delays)
+            seeds_seen.add(len(per_seed))
+            if per_seed:
+                mean, std = _mean_std([100 * v for v in per_seed.values()])
+                cells.append(f"{mean:.1f} +- {std:.1f}".rjust(16))
+            else:
+                cells.append("-".rjust(16))
+        lines.append(label.ljust(width) + "".join(cells))
+    lines.append(
+        f"success rate (%): within each seed averaged over tasks and delays, then mean +- std across "
+        f"{'/'.join(str(n) for n in sorted(seeds_seen))} seed(s)"
+    )
+    return "\n".join(lines)

@@ -60,3 +60,23 @@ def test_help_is_fast_and_complete():
         [sys.executable, "-c", "import sys, rapac_rl.eval; print(' '.join(sys.modules))"],
         capture_output=True, text=True, check=True,
     ).stdout.split()
+
+
+def test_ablation_table_averages_within_seed_then_across_seeds():
+    from rapac_rl.results import format_ablation_table
+
+    records = [
+        {"task": t, "method": m, "delay": d, "seed": s, "episodes": 10, "success_rate": rate}
+        for t in ("a", "b") for s in (0, 1) for d in range(4)
+        for m, rate in (("naive", 1.0 if d < 2 else 0.0), ("full", 0.5 + 0.1 * s))
+    ]
+    table = format_ablation_table(records, [("Naive", "naive"), ("+ pending", "full")], [0, 1], [2, 3], [0, 3])
+    naive, full = table.splitlines()[1:3]
+    assert naive.split()[1:] == ["100.0", "+-", "0.0", "0.0", "+-", "0.0", "50.0", "+-", "0.0", "100.0", "+-", "0.0", "0.0", "+-", "0.0"]
+    assert full.split()[2:5] == ["55.0", "+-", "7.1"]
+
+
+def test_ablation_flag_runs_the_table_rows(tmp_path, capsys):
+    assert main(["--ablation", "--delays", "0,4", "--seeds", "0", "--episodes", "2", "--num-envs", "2", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "Low (0-0)" in out and "+ pending-action sequence" in out

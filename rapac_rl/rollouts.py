@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import pickle
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 
@@ -116,7 +117,8 @@ def collect_episodes(
 
     Keyword Args:
         num_workers: 1 uses :class:`~torchrl.collectors.Collector` in this process; more uses
-            :class:`~torchrl.collectors.MultiSyncCollector` over that many processes.
+            :class:`~torchrl.collectors.MultiSyncCollector` over that many processes (then
+            ``create_env_fn`` and ``policy`` must be picklable).
         steps_per_batch: control steps per env copy in one collected batch.
         seed: seeds the envs (and thus the executor's delays and any action noise).
         progress: show a progress bar.
@@ -135,6 +137,8 @@ def collect_episodes(
         >>> len(records), records[0].length, records[0].delays[:3]
         (4, 200, [0, 2, 2])
     """
+    if num_workers > 1:
+        _require_picklable(create_env_fn=create_env_fn, policy=policy)
     probe = create_env_fn()
     envs_per_worker = probe.batch_size.numel()
     probe.close(raise_if_closed=False)
@@ -165,10 +169,24 @@ def collect_episodes(
     return records[:episodes]
 
 
+def _require_picklable(**objects) -> None:
+    """Worker processes get these by pickling; a failure there would hang the collector."""
+    for name, obj in objects.items():
+        try:
+            pickle.dumps(obj)
+        except Exception as err:
+            raise ValueError(
+                f"{name}={obj!r} cannot be pickled ({err}); with num_workers > 1 it must be "
+                "picklable (a module-level function or class, no lambdas or local functions)"
+            ) from None
+
+
 def success_rate(records: list[EpisodeRecord]) -> tuple[float, float]:
     """Mean success and its standard error over ``records``."""
-    values = torch.tensor([float(r.success) for r in records], dtype=torch.float64)
-    if values.numel() == 0:
+    if not records:
         raise ValueError("no episodes to average")
+    if any(r.success is None for r in records):
+        raise ValueError("these episodes have no success entry: the env writes no ('next', 'success')")
+    values = torch.tensor([float(r.success) for r in records], dtype=torch.float64)
     mean = float(values.mean())
     return mean, math.sqrt(mean * (1 - mean) / values.numel())

@@ -88,3 +88,8 @@ def test_native_autoreset_gym_vector_env_restarts_the_executor():
     for i, t in done.nonzero().tolist():
         if t + 1 < step.shape[1]:
             assert step[i, t + 1] == 0 and data["request"][i, t + 1]
+
+
+def test_unpicklable_env_fn_with_workers_fails_clearly():
+    with pytest.raises(ValueError, match="create_env_fn=.*cannot be pickled"):
+        collect_episodes(lambda: delayed_counting_env(2), make_actor(8), episodes=2, num_workers=2, progress=False)

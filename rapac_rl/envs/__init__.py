@@ -14,6 +14,7 @@ from torchrl.envs import EnvBase
 _FAMILIES: dict[str, tuple[str, str, str]] = {
     "gym": ("rapac_rl.envs.gym_tasks", "make_gym_env", "GYM_TASKS"),
     "kinetix": ("rapac_rl.envs.kinetix", "make_kinetix_env", "LEVELS"),
+    "robomimic": ("rapac_rl.envs.robomimic", "make_robomimic_env", "TASKS"),
 }
 
 

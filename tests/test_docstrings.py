@@ -15,6 +15,16 @@ MODULES = [
     "rapac_rl.policies.scripted",
     "rapac_rl.envs.gym_tasks",
     "rapac_rl.rollouts",
+    "rapac_rl.policies.flow_mixer",
+    "rapac_rl.policies.flow_policy",
+    "rapac_rl.policies.normalizer",
+    "rapac_rl.policies.pending_encoder",
+    "rapac_rl.policies.rapac",
+    "rapac_rl.policies.checkpoint",
+    "rapac_rl.baselines.rtc",
+    "rapac_rl.baselines.a2c2",
+    "rapac_rl.data.samples",
+    "rapac_rl.data.demos",
 ]
 
 

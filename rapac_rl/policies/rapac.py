@@ -1,0 +1,192 @@
+"""RAPAC-DP: a frozen flow policy plus the compensation pathway (pending encoder + LoRA)."""
+
+from __future__ import annotations
+
+import contextlib
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.utils import NestedKey
+from torch import nn
+
+from rapac_rl.policies.flow_policy import FlowActor, FlowPolicy
+from rapac_rl.policies.lora import LoRAConfig, add_lora, lora_state_dict, set_lora_enabled
+from rapac_rl.policies.pending_encoder import PendingEncoder, PendingEncoderConfig
+
+
+@dataclass(frozen=True)
+class Variant:
+    """One row of the paper's Table I."""
+
+    pending: bool
+    """The pending-action encoder conditions the chunk."""
+    shifted: bool
+    """Trained on response-aligned (shifted) targets."""
+    alignment: str
+    """How the executor installs its chunks."""
+
+
+VARIANTS = {
+    "lora": Variant(pending=False, shifted=False, alignment="request"),
+    "target": Variant(pending=False, shifted=True, alignment="response"),
+    "full": Variant(pending=True, shifted=True, alignment="response"),
+}
+
+
+@dataclass(frozen=True)
+class RAPACConfig:
+    """The compensation pathway: which Table I variant, d_max, slot size and LoRA settings."""
+
+    variant: str = "full"
+    max_delay: int = 4
+    slot_dim: int = 64
+    lora: LoRAConfig = field(default_factory=LoRAConfig)
+
+    def __post_init__(self):
+        if self.variant not in VARIANTS:
+            raise ValueError(f"variant must be one of {sorted(VARIANTS)}, got variant={self.variant!r}")
+
+    @property
+    def spec(self) -> Variant:
+        return VARIANTS[self.variant]
+
+    @property
+    def train_max_delay(self) -> int:
+        """The largest delay of the training samples (0: request-aligned targets)."""
+        return self.max_delay if self.spec.shifted else 0
+
+    def to_dict(self) -> dict:
+        return {"variant": self.variant, "max_delay": self.max_delay, "slot_dim": self.slot_dim,
+                "lora": self.lora.to_dict()}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> RAPACConfig:
+        return cls(**{**data, "lora": LoRAConfig.from_dict(data["lora"])})
+
+
+class RAPACActor(FlowActor):
+    """A frozen :class:`FlowPolicy` with RAPAC's compensation pathway, as a torchrl actor.
+
+    Reads ``"observation"`` and (variant ``"full"``) ``("pending", "actions" | "mask")``,
+    writes ``"action_chunk"`` (env units). The pathway is on for every delay, ``d = 0``
+    included; inside ``with actor.compensation(False):`` the adapters are off and the
+    encoder is skipped, which gives the frozen base's chunk bit for bit for the same noise.
+    LoRA stays unmerged. Pending actions are normalized with the base's action normalizer
+    and zeroed in the empty slots, as in training.
+
+    Args:
+        policy: the base; LoRA is injected into ``policy.net`` in place and its weights freeze.
+        config: the pathway.
+
+    Keyword Args:
+        as :class:`FlowActor`, plus ``pending_key``.
+
+    Examples:
+        >>> import torch
+        >>> from tensordict import TensorDict
+        >>> from rapac_rl.policies import FlowMixerConfig, FlowPolicy
+        >>> actor = RAPACActor(FlowPolicy(FlowMixerConfig(obs_dim=3, action_dim=2)), RAPACConfig(), noise_key="noise")
+        >>> td = TensorDict(observation=torch.randn(2, 3), noise=torch.randn(2, 8, 2),
+        ...                 pending={"actions": torch.randn(2, 4, 2), "mask": torch.ones(2, 4, dtype=torch.bool)},
+        ...                 batch_size=[2])
+        >>> on = actor(td.clone())["action_chunk"]
+        >>> with actor.compensation(False):
+        ...     off = actor(td.clone())["action_chunk"]
+        >>> actor.alignment, on.shape
+        ('response', torch.Size([2, 8, 2]))
+    """
+
+    def __init__(
+        self,
+        policy: FlowPolicy,
+        config: RAPACConfig,
+        *,
+        observation_key: NestedKey = "observation",
+        chunk_key: NestedKey = "action_chunk",
+        pending_key: NestedKey = "pending",
+        noise_key: NestedKey | None = None,
+        generator: torch.Generator | None = None,
+    ):
+        super().__init__(policy, observation_key=observation_key, chunk_key=chunk_key,
+                         noise_key=noise_key, generator=generator)
+        self.config = config
+        self.alignment = config.spec.alignment
+        add_lora(policy.net, config.lora)
+        self.encoder = None
+        if config.spec.pending:
+            c = policy.config
+            self.encoder = PendingEncoder(PendingEncoderConfig(
+                action_dim=c.action_dim, horizon=c.horizon, channels=c.channels,
+                max_delay=config.max_delay, slot_dim=config.slot_dim))
+            root = (pending_key,) if isinstance(pending_key, str) else tuple(pending_key)
+            self.pending_keys = (root + ("actions",), root + ("mask",))
+            self.in_keys = [*self.in_keys, *self.pending_keys]
+        self._enabled = True
+
+    @contextlib.contextmanager
+    def compensation(self, enabled: bool) -> Iterator[RAPACActor]:
+        """Within the block the pathway is on (``True``) or bypassed (``False``)."""
+        previous = self._enabled
+        self._set_enabled(enabled)
+        try:
+            yield self
+        finally:
+            self._set_enabled(previous)
+
+    def _set_enabled(self, enabled: bool) -> None:
+        self._enabled = bool(enabled)
+        set_lora_enabled(self.policy.net, self._enabled)
+
+    def pending_feature(self, pending: torch.Tensor, mask: torch.Tensor) -> torch.Tensor | None:
+        """The encoder's feature from normalized, zero-padded pending actions (None without encoder)."""
+        return None if self.encoder is None else self.encoder(pending, mask)
+
+    def normalize_pending(self, pending: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        """Env-unit pending actions -> normalized, with the empty slots at exactly 0."""
+        normalized = self.policy.action_norm.normalize(pending)
+        return torch.where(mask.unsqueeze(-1), normalized, torch.zeros_like(normalized))
+
+    def generate(self, obs: torch.Tensor, noise: torch.Tensor, tensordict: TensorDictBase) -> torch.Tensor:
+        if not self._enabled:
+            return self.policy.sample(obs, noise)
+        feature = None
+        if self.encoder is not None:
+            mask = tensordict.get(self.pending_keys[1])
+            feature = self.pending_feature(self.normalize_pending(tensordict.get(self.pending_keys[0]), mask), mask)
+        return self.policy.sample(obs, noise, feature)
+
+    def loss(self, batch: TensorDictBase, generator: torch.Generator | None = None) -> torch.Tensor:
+        """The base's flow loss on a batch of :mod:`rapac_rl.data.samples` (already normalized)."""
+        feature = self.pending_feature(batch.get(("pending", "actions")), batch.get(("pending", "mask")))
+        return self.policy.loss(batch.get("observation"), batch.get(("target", "actions")), feature, generator)
+
+    def trainable_parameters(self) -> list[nn.Parameter]:
+        """The pathway's parameters: LoRA factors and the encoder."""
+        params = [p for p in self.policy.net.parameters() if p.requires_grad]
+        return params + ([] if self.encoder is None else list(self.encoder.parameters()))
+
+    def pathway_state_dict(self) -> dict[str, torch.Tensor]:
+        """Only the pathway's weights: ``lora.*`` and ``encoder.*``."""
+        state = {f"lora.{k}": v for k, v in lora_state_dict(self.policy.net).items()}
+        if self.encoder is not None:
+            state.update({f"encoder.{k}": v for k, v in self.encoder.state_dict().items()})
+        return state
+
+    def load_pathway_state_dict(self, state: dict[str, torch.Tensor]) -> None:
+        lora = {k[len("lora."):]: v for k, v in state.items() if k.startswith("lora.")}
+        missing, unexpected = self.policy.net.load_state_dict(lora, strict=False)
+        missing = [k for k in missing if ".lora_" in k]
+        if missing or unexpected:
+            raise KeyError(f"LoRA weights do not match the net: missing {missing}, unexpected {unexpected}")
+        if self.encoder is not None:
+            self.encoder.load_state_dict({k[len("encoder."):]: v for k, v in state.items() if k.startswith("encoder.")})
+
+    def parameter_report(self) -> dict[str, int | float]:
+        """Counts: base (frozen net), LoRA, encoder, trainable total and its share of the base."""
+        lora = sum(v.numel() for v in lora_state_dict(self.policy.net).values())
+        base = sum(p.numel() for p in self.policy.net.parameters()) - lora
+        encoder = 0 if self.encoder is None else sum(p.numel() for p in self.encoder.parameters())
+        return {"base": base, "lora": lora, "encoder": encoder, "trainable": lora + encoder,
+                "lora_share": lora / base, "trainable_share": (lora + encoder) / base}

@@ -1,0 +1,186 @@
+"""Train a delay-free flow base policy, RAPAC's compensation pathway, or A2C2's correction head.
+
+    python -m rapac_rl.train base  --task kinetix/cartpole_thrust --demos DEMOS --out runs/base
+    python -m rapac_rl.train rapac --task kinetix/cartpole_thrust --demos DEMOS --base runs/base/final.pt \\
+        --variant full --out runs/rapac
+    python -m rapac_rl.train a2c2  --task kinetix/cartpole_thrust --demos DEMOS --base runs/base/final.pt --out runs/a2c2
+
+Each run writes ``OUT/latest.pt`` every ``--save-every`` steps and ``OUT/final.pt`` at the
+end (both :mod:`rapac_rl.policies.checkpoint` files, with the optimizer and RNG states),
+and logs the loss with a torchrl logger (CSV under ``OUT/<kind>/`` by default). Run the same
+command again to resume from ``OUT/latest.pt``; a larger ``--steps`` trains further.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+KINDS = ("base", "rapac", "a2c2")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="python -m rapac_rl.train", description=__doc__.split("\n")[0],
+        formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__.split("\n", 2)[2])
+    parser.add_argument("kind", choices=KINDS, help="what to train")
+    parser.add_argument("--task", required=True, help="env name, e.g. kinetix/cartpole_thrust")
+    parser.add_argument("--demos", required=True, help="demonstration folder (python -m rapac_rl.demos)")
+    parser.add_argument("--out", required=True, help="output folder (checkpoints, logs)")
+    parser.add_argument("--base", help="base checkpoint (rapac, a2c2)")
+    parser.add_argument("--variant", default="full", choices=("lora", "target", "full"),
+                        help="rapac: the Table I variant (default: full)")
+    parser.add_argument("--size", default="cpu", choices=("cpu", "paper"),
+                        help="base: model size; 'paper' is RTC's 4 x 256 mixer, about 3M parameters")
+    parser.add_argument("--horizon", type=int, default=8, help="base: chunk length H (default: 8)")
+    parser.add_argument("--max-delay", type=int, default=4, help="rapac: d_max (default: 4)")
+    parser.add_argument("--steps", type=int, default=10_000, help="optimizer steps in all (default: 10000)")
+    parser.add_argument("--batch-size", type=int, default=256, help="default: 256")
+    parser.add_argument("--lr", type=float, default=3e-4, help="AdamW learning rate (default: 3e-4)")
+    parser.add_argument("--weight-decay", type=float, default=1e-4, help="default: 1e-4")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--save-every", type=int, default=1000, help="steps between checkpoints (default: 1000)")
+    parser.add_argument("--log-every", type=int, default=50, help="steps between logged losses (default: 50)")
+    parser.add_argument("--logger", default="csv", choices=("csv", "tensorboard", "wandb", "mlflow"),
+                        help="torchrl logger backend (default: csv)")
+    parser.add_argument("--threads", type=int, default=1, help="torch CPU threads (default: 1)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    if args.kind != "base" and args.base is None:
+        print(f"error: {args.kind} training needs --base (a base checkpoint)", file=sys.stderr)
+        return 2
+    run(args)
+    return 0
+
+
+class Job:
+    """What one kind of training needs: the trained module, its batches, loss and checkpoint payload."""
+
+    def __init__(self, module, params, buffer, loss, spec: dict, state, base: str | None = None):
+        self.module, self.params, self.buffer, self.loss = module, params, buffer, loss
+        self.spec, self.state, self.base = spec, state, base
+
+
+def base_job(args, demos, generator) -> Job:
+    from rapac_rl.data.samples import sample_buffer
+    from rapac_rl.policies import FlowMixerConfig, FlowPolicy
+
+    config = FlowMixerConfig.named(args.size, obs_dim=demos["observation"].shape[-1],
+                                   action_dim=demos["action"].shape[-1], horizon=args.horizon)
+    policy = FlowPolicy(config).fit_normalizers(demos["observation"], demos["action"])
+    buffer = sample_buffer(demos, config.horizon, 0, args.batch_size, policy.obs_norm, policy.action_norm, generator)
+    print(f"base: flow mixer '{args.size}', {sum(p.numel() for p in policy.parameters()):,} parameters")
+    return Job(policy, list(policy.parameters()), buffer,
+               lambda batch: policy.loss(batch["observation"], batch["target", "actions"], generator=generator),
+               policy.spec(), policy.state_dict)
+
+
+def rapac_job(args, demos, generator) -> Job:
+    from rapac_rl.data.samples import sample_buffer
+    from rapac_rl.policies import RAPACActor, RAPACConfig, load_policy
+
+    policy = load_policy(args.base, task=args.task)
+    actor = RAPACActor(policy, RAPACConfig(variant=args.variant, max_delay=args.max_delay))
+    report = actor.parameter_report()
+    print(f"rapac '{args.variant}': trainable {report['trainable']:,} parameters "
+          f"(LoRA {report['lora']:,} + encoder {report['encoder']:,}) = {report['trainable_share']:.2%} "
+          f"of the frozen base's {report['base']:,} (LoRA alone {report['lora_share']:.2%})")
+    buffer = sample_buffer(demos, policy.config.horizon, actor.config.train_max_delay, args.batch_size,
+                           policy.obs_norm, policy.action_norm, generator)
+    return Job(actor, actor.trainable_parameters(), buffer, lambda batch: actor.loss(batch, generator),
+               actor.config.to_dict(), actor.pathway_state_dict, base=args.base)
+
+
+def a2c2_job(args, demos, generator) -> Job:
+    from torchrl.data import LazyTensorStorage, ReplayBuffer
+
+    from rapac_rl.baselines import A2C2Actor, A2C2Config, A2C2Head, a2c2_samples
+    from rapac_rl.policies import load_policy
+
+    policy = load_policy(args.base, task=args.task)
+    c = policy.config
+    actor = A2C2Actor(policy, A2C2Head(A2C2Config(obs_dim=c.obs_dim, action_dim=c.action_dim, horizon=c.horizon)))
+    samples = a2c2_samples(demos, policy, generator)
+    buffer = ReplayBuffer(storage=LazyTensorStorage(samples.shape[0]), batch_size=args.batch_size, generator=generator)
+    buffer.extend(samples)
+    print(f"a2c2: head of {sum(p.numel() for p in actor.head.parameters()):,} parameters, "
+          f"{samples.shape[0]:,} per-step samples from base chunks on the demos")
+    return Job(actor.head, list(actor.head.parameters()), buffer, actor.loss,
+               actor.head.config.to_dict(), actor.head.state_dict, base=args.base)
+
+
+def run(args) -> None:
+    """Trains (or resumes) the job ``args`` describes."""
+    import torch
+    from torchrl.record.loggers import get_logger
+    from tqdm.auto import tqdm
+
+    from rapac_rl.data.demos import load_demos
+    from rapac_rl.policies.checkpoint import read_checkpoint, save_checkpoint
+
+    torch.set_num_threads(args.threads)
+    torch.manual_seed(args.seed)
+    generator = torch.Generator().manual_seed(args.seed)
+    demos, metadata = load_demos(args.demos)
+    if metadata.get("env", args.task) != args.task:
+        raise SystemExit(f"error: --demos {args.demos} holds demonstrations of {metadata['env']!r}, "
+                         f"not of --task {args.task!r}")
+    job = {"base": base_job, "rapac": rapac_job, "a2c2": a2c2_job}[args.kind](args, demos, generator)
+    optimizer = torch.optim.AdamW(job.params, lr=args.lr, weight_decay=args.weight_decay)
+    out = Path(args.out)
+    latest, start = out / "latest.pt", 0
+    if latest.exists():
+        saved = read_checkpoint(latest, kind=args.kind, task=args.task)
+        if saved["spec"] != job.spec:
+            raise SystemExit(f"error: {latest} was trained with {saved['spec']}, not {job.spec}; "
+                             "use another --out to start afresh")
+        load_state(job, saved["state"])
+        optimizer.load_state_dict(saved["train"]["optimizer"])
+        generator.set_state(saved["train"]["generator"])
+        torch.set_rng_state(saved["train"]["torch_rng"])
+        start = saved["train"]["step"]
+        print(f"resuming from {latest} at step {start}")
+
+    def save(path: Path, step: int) -> None:
+        train = {"step": step, "optimizer": optimizer.state_dict(), "generator": generator.get_state(),
+                 "torch_rng": torch.get_rng_state(), "args": vars(args)}
+        save_checkpoint(path, kind=args.kind, task=args.task, spec=job.spec, state=job.state(),
+                        base=job.base, train=train)
+
+    logger = get_logger(args.logger, logger_name=str(out), experiment_name=args.kind)
+    logger.log_hparams({k: v for k, v in vars(args).items() if v is not None})
+    job.module.train()
+    bar = tqdm(range(start, args.steps), initial=start, total=args.steps, desc=f"train {args.kind}",
+               disable=args.no_progress)
+    for step in bar:
+        loss = job.loss(job.buffer.sample())
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        optimizer.step()
+        done = step + 1
+        if done % args.log_every == 0 or done == args.steps:
+            logger.log_scalar("loss", loss.item(), step=done)
+            bar.set_postfix(loss=f"{loss.item():.4f}")
+        if done % args.save_every == 0 and done < args.steps:
+            save(latest, done)
+    bar.close()
+    save(latest, max(start, args.steps))
+    save(out / "final.pt", max(start, args.steps))
+    print(f"wrote {out / 'final.pt'}")
+
+
+def load_state(job: Job, state: dict) -> None:
+    """Restores the trained weights of a job from a checkpoint's ``state``."""
+    if hasattr(job.module, "load_pathway_state_dict"):
+        job.module.load_pathway_state_dict(state)
+    else:
+        job.module.load_state_dict(state)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

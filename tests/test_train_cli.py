@@ -1,0 +1,60 @@
+"""python -m rapac_rl.train: fast help, a few steps of each kind, checkpoints, logs, resuming."""
+
+import subprocess
+import sys
+
+import pytest
+import torch
+
+from rapac_rl.baselines import A2C2Actor
+from rapac_rl.policies import FlowActor, RAPACActor, load_actor, read_checkpoint
+from rapac_rl.train import main
+from synthetic_demos import write_synthetic_demos
+
+TASK = "kinetix/cartpole_thrust"
+
+
+def common(demos, out, steps, *extra):
+    return ["--task", TASK, "--demos", demos, "--out", str(out), "--steps", str(steps), "--batch-size", "16",
+            "--save-every", "2", "--log-every", "1", "--no-progress", *extra]
+
+
+def test_help_is_fast_and_imports_no_torch():
+    code = "import sys, rapac_rl.train as t; t.build_parser(); print('torch' in sys.modules)"
+    assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip() == "False"
+    out = subprocess.run([sys.executable, "-m", "rapac_rl.train", "--help"], capture_output=True, text=True, check=True)
+    assert "--variant" in out.stdout and "--base" in out.stdout
+
+
+def test_train_resume_and_every_kind(tmp_path, capsys):
+    demos = write_synthetic_demos(tmp_path / "demos", episodes=4)
+    assert main(["base", *common(demos, tmp_path / "base", 4)]) == 0
+    assert read_checkpoint(tmp_path / "base" / "latest.pt")["train"]["step"] == 4
+    assert main(["base", *common(demos, tmp_path / "base", 6)]) == 0  # resumes at step 4
+    assert "resuming from" in capsys.readouterr().out
+    assert main(["base", *common(demos, tmp_path / "straight", 6)]) == 0
+    resumed = read_checkpoint(tmp_path / "base" / "final.pt")
+    straight = read_checkpoint(tmp_path / "straight" / "final.pt")
+    assert resumed["train"]["step"] == 6
+    assert all(torch.equal(v, straight["state"][k]) for k, v in resumed["state"].items())
+    assert (tmp_path / "base" / "base" / "scalars" / "loss.csv").read_text().count("\n") == 6
+    assert isinstance(load_actor(tmp_path / "base" / "final.pt", task=TASK), FlowActor)
+
+    base = str(tmp_path / "base" / "final.pt")
+    assert main(["rapac", *common(demos, tmp_path / "rapac", 3, "--base", base, "--variant", "full")]) == 0
+    assert "trainable" in capsys.readouterr().out
+    assert isinstance(load_actor(tmp_path / "rapac" / "final.pt"), RAPACActor)
+    assert main(["rapac", *common(demos, tmp_path / "rapac", 5, "--base", base, "--variant", "full")]) == 0
+    assert read_checkpoint(tmp_path / "rapac" / "final.pt")["train"]["step"] == 5
+    assert main(["a2c2", *common(demos, tmp_path / "a2c2", 3, "--base", base)]) == 0
+    assert isinstance(load_actor(tmp_path / "a2c2" / "final.pt"), A2C2Actor)
+
+
+def test_mismatched_resume_and_demos_are_refused(tmp_path):
+    demos = write_synthetic_demos(tmp_path / "demos", episodes=4)
+    assert main(["base", *common(demos, tmp_path / "base", 2)]) == 0
+    with pytest.raises(SystemExit, match="was trained with"):
+        main(["base", *common(demos, tmp_path / "base", 4, "--size", "paper")])
+    with pytest.raises(SystemExit, match="demonstrations of 'kinetix/cartpole_thrust', not of --task 'kinetix/catapult'"):
+        main(["base", *common(demos, tmp_path / "other", 2), "--task", "kinetix/catapult"])
+    assert main(["rapac", *common(demos, tmp_path / "rapac", 2)]) == 2  # no --base

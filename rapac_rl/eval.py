@@ -42,10 +42,13 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--episodes", type=int, default=50, help="episodes per cell (default: %(default)s)")
     parser.add_argument("--horizon", type=int, default=8, help="chunk length H (default: %(default)s)")
     parser.add_argument("--execute", type=int, default=4, help="steps between requests K (default: %(default)s)")
-    parser.add_argument("--action-noise", type=float, default=0.3, help="std of noise on executed actions (default: %(default)s)")
+    parser.add_argument("--action-noise", type=float, default=None,
+                        help="std of noise on executed actions (default: the task's, 0.3 on Pendulum, 0.1 on Kinetix as in RTC)")
     parser.add_argument("--num-envs", type=int, default=25, help="env copies per worker (default: %(default)s)")
     parser.add_argument("--workers", type=int, default=1, help="collector processes; >1 uses MultiSyncCollector (default: %(default)s)")
     parser.add_argument("--out", type=Path, default=None, help="output folder (default: runs/eval/<task>)")
+    parser.add_argument("--checkpoints", type=Path, default=Path("checkpoints"),
+                        help="trained policies, as CHECKPOINTS/<task>/seed<s>/<method>/final.pt (default: %(default)s)")
     parser.add_argument("--ablation", action="store_true",
                         help="run the cumulative variants of the paper's Table I instead of --methods and print that table")
     return parser
@@ -61,7 +64,9 @@ def main(argv: list[str] | None = None) -> int:
     from tqdm.auto import tqdm
 
     from rapac_rl.envs import make_env
-    from rapac_rl.methods import ablation_rows, methods_for
+    from torchrl.envs import Compose
+
+    from rapac_rl.methods import MethodContext, ablation_rows, default_action_noise, methods_for
     from rapac_rl.results import (
         ResultStore, format_ablation_table, format_table, plot_success_vs_delay, standard_error, summarize,
     )
@@ -73,6 +78,7 @@ def main(argv: list[str] | None = None) -> int:
     unknown = [m for m in names if m not in available]
     if unknown:
         raise SystemExit(f"unknown method(s) {unknown} for {args.task}; available: {sorted(available)}")
+    noise = default_action_noise(args.task) if args.action_noise is None else args.action_noise
     out = args.out or Path("runs/eval") / args.task.replace("/", "_")
     store = ResultStore(out / "results.json")
     cells = [(m, d, s) for s in args.seeds for m in names for d in args.delays]
@@ -80,16 +86,16 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{args.task}: {len(cells)} cells, {len(cells) - len(todo)} already in {store.path}")
     for name, delay, seed in tqdm(todo, desc="cells"):
         method = available[name]
+        built = method.build(MethodContext(args.task, seed, args.horizon, args.execute, args.checkpoints))
 
-        def create_env(delay=delay, method=method):
-            env = make_env(args.task, num_envs=args.num_envs, action_noise=args.action_noise)
-            return env.append_transform(
-                DelayedActionChunk(args.horizon, args.execute, delay, alignment=method.alignment)
-            )
+        def create_env(delay=delay, built=built):
+            env = make_env(args.task, num_envs=args.num_envs, action_noise=noise)
+            executor = DelayedActionChunk(args.horizon, args.execute, delay, alignment=built.alignment)
+            return env.append_transform(Compose(built.corrector(), executor) if built.corrector else executor)
 
         start = time.time()
         records = collect_episodes(
-            create_env, method.actor(args.horizon), args.episodes,
+            create_env, built.actor, args.episodes,
             num_workers=args.workers, seed=seed, description=f"{name} d={delay} seed={seed}",
         )
         rate, se = success_rate(records)
@@ -99,8 +105,8 @@ def main(argv: list[str] | None = None) -> int:
                 "episodes": len(records), "success_rate": rate, "success_se": standard_error(rate, len(records)),
                 "mean_return": sum(r.episode_return for r in records) / len(records),
                 "starved_steps": sum(r.starved_steps for r in records),
-                "horizon": args.horizon, "execute": args.execute, "action_noise": args.action_noise,
-                "description": method.description, "checkpoint": method.checkpoint,
+                "horizon": args.horizon, "execute": args.execute, "action_noise": noise,
+                "description": method.description, "checkpoint": built.checkpoint,
                 "seconds": round(time.time() - start, 2),
             }
         )

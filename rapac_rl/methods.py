@@ -1,41 +1,70 @@
-"""The methods ``python -m rapac_rl.eval`` can compare, per task family.
+"""The methods ``python -m rapac_rl.eval`` compares, and how each is built for a rollout.
 
-A method is a chunk actor and the alignment its chunks need. Until the learned policies
-land (issue [3]), the only task family with methods is ``gym/Pendulum-v1``, with a
-scripted model-based planner: it shows what the executor does, not what RAPAC-DP learns.
+A method gives a chunk actor, the alignment its chunks need, optionally a per-step
+corrector placed inside the executor (A2C2), and the checkpoint it came from.
+
+- ``gym/Pendulum-v1``: a scripted model-based planner (no learning), the default.
+- ``kinetix/<level>``: the learned policies, loaded from
+  ``CHECKPOINTS/<task>/seed<s>/<method>/final.pt`` as ``python -m rapac_rl.train`` writes them.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
 
 from tensordict.nn import TensorDictModuleBase
+from torchrl.envs import Transform
+
+
+@dataclass
+class BuiltMethod:
+    """Everything a rollout of one method needs."""
+
+    actor: TensorDictModuleBase
+    alignment: str
+    checkpoint: str | None = None
+    corrector: Callable[[], Transform] | None = field(default=None)
+    """Builds a fresh per-step corrector for each env, placed inside the executor."""
 
 
 @dataclass(frozen=True)
 class Method:
     name: str
-    alignment: str
     description: str
-    checkpoint: str | None = None
+    build: Callable[["MethodContext"], BuiltMethod]
 
-    def actor(self, horizon: int) -> TensorDictModuleBase:
+
+@dataclass(frozen=True)
+class MethodContext:
+    task: str
+    seed: int
+    horizon: int
+    execute: int
+    checkpoints: Path
+
+
+# ---------------------------------------------------------------- Pendulum (scripted)
+def _planner(pending_aware: bool, alignment: str) -> Callable[[MethodContext], BuiltMethod]:
+    def build(ctx: MethodContext) -> BuiltMethod:
         from rapac_rl.policies import ChunkActor
         from rapac_rl.policies.scripted import PendulumChunkPlanner
 
-        return ChunkActor(PendulumChunkPlanner(horizon, pending_aware=self.name == "pending-aware"))
+        return BuiltMethod(ChunkActor(PendulumChunkPlanner(ctx.horizon, pending_aware=pending_aware)), alignment)
+
+    return build
 
 
 PENDULUM_METHODS = {
     m.name: m
     for m in (
-        Method("naive", "request", "scripted planner, pending-blind, request-aligned (Naive async)"),
-        Method("pending-aware", "response", "scripted planner rolled through the pending actions, response-aligned"),
-        Method("response-blind", "response", "scripted planner, pending-blind, response-aligned"),
+        Method("naive", "scripted planner, pending-blind, request-aligned (Naive async)", _planner(False, "request")),
+        Method("pending-aware", "scripted planner rolled through the pending actions, response-aligned",
+               _planner(True, "response")),
+        Method("response-blind", "scripted planner, pending-blind, response-aligned", _planner(False, "response")),
     )
 }
-
-
 PENDULUM_ABLATION = [
     ("Naive", "naive"),
     ("+ response-aligned target", "response-blind"),
@@ -43,17 +72,71 @@ PENDULUM_ABLATION = [
 ]
 
 
-def ablation_rows(task: str) -> list[tuple[str, str]]:
-    """The cumulative rows of the paper's Table I available on ``task``: (label, method)."""
-    methods_for(task)
-    return PENDULUM_ABLATION
+# ---------------------------------------------------------------- learned policies
+def checkpoint_path(ctx: MethodContext, trained: str) -> Path:
+    """Where the train command's final checkpoint of ``trained`` for this task and seed lies."""
+    return ctx.checkpoints / ctx.task.replace("/", "_") / f"seed{ctx.seed}" / trained / "final.pt"
+
+
+def _learned(trained: str, rtc_mask: str | None = None) -> Callable[[MethodContext], BuiltMethod]:
+    def build(ctx: MethodContext) -> BuiltMethod:
+        import torch
+
+        from rapac_rl.baselines.rtc import RTCConfig
+        from rapac_rl.policies import ChunkActor, load_actor
+
+        path = checkpoint_path(ctx, trained)
+        if not path.exists():
+            raise FileNotFoundError(
+                f"no checkpoint for {trained!r} on {ctx.task} seed {ctx.seed}: {path} is missing; "
+                f"train it with python -m rapac_rl.train (see docs/results/kinetix.md)"
+            )
+        rtc = RTCConfig(execute=ctx.execute, mask=rtc_mask) if rtc_mask else None
+        generator = torch.Generator().manual_seed(ctx.seed)
+        actor = load_actor(path, task=ctx.task, rtc=rtc, generator=generator)
+        corrector = actor.correction if hasattr(actor, "correction") else None
+        return BuiltMethod(ChunkActor(actor), actor.alignment, str(path), corrector)
+
+    return build
+
+
+LEARNED_METHODS = {
+    m.name: m
+    for m in (
+        Method("naive", "frozen flow base policy, request-aligned (Naive async)", _learned("base")),
+        Method("rtc", "RTC guidance on the frozen base (soft prefix weights), request-aligned", _learned("base", "soft")),
+        Method("rtc-hard", "RTC guidance with a hard prefix mask, request-aligned", _learned("base", "hard")),
+        Method("a2c2", "frozen base + A2C2 per-step residual correction, request-aligned", _learned("a2c2")),
+        Method("rapac", "RAPAC-DP: pending encoder + LoRA, response-aligned", _learned("rapac")),
+        Method("rapac-lora", "ablation: LoRA on request-aligned targets, no pending input", _learned("rapac-lora")),
+        Method("rapac-target", "ablation: LoRA on response-aligned targets, no pending input", _learned("rapac-target")),
+    )
+}
+LEARNED_ABLATION = [
+    ("Naive", "naive"),
+    ("+ LoRA", "rapac-lora"),
+    ("+ response-aligned target", "rapac-target"),
+    ("+ pending-action sequence", "rapac"),
+]
+
+
+def default_action_noise(task: str) -> float:
+    """The executed-action noise std a task is evaluated with unless told otherwise."""
+    return 0.3 if task == "gym/Pendulum-v1" else 0.1
 
 
 def methods_for(task: str) -> dict[str, Method]:
     """The methods available on ``task``."""
     if task == "gym/Pendulum-v1":
         return PENDULUM_METHODS
+    if task.startswith("kinetix/"):
+        return LEARNED_METHODS
     raise ValueError(
-        f"no evaluation methods for task {task!r} yet; available: gym/Pendulum-v1 "
-        "(learned policies for kinetix/* and robomimic/* come with issues [3] and [4])"
+        f"no evaluation methods for task {task!r}; available: gym/Pendulum-v1 and kinetix/<level> "
+        "(robomimic/* comes with issue [4])"
     )
+
+
+def ablation_rows(task: str) -> list[tuple[str, str]]:
+    """The cumulative rows of the paper's Table I available on ``task``: (label, method)."""
+    return PENDULUM_ABLATION if methods_for(task) is PENDULUM_METHODS else LEARNED_ABLATION

@@ -1,0 +1,87 @@
+"""``python -m rapac_rl.eval`` on a Kinetix level with (barely) trained checkpoints of every method."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from rapac_rl.data.demos import add_chunk, new_metadata
+from rapac_rl.envs import make_env
+from rapac_rl.eval import main as evaluate
+from rapac_rl.train import main as train
+
+TASK, LEVEL = "kinetix/cartpole_thrust", "cartpole_thrust"
+
+
+def random_demos(folder, episodes=4, steps=40):
+    """Random-thrust episodes of the real level, in the demonstrations format."""
+    env = make_env(TASK, num_envs=episodes, seed=0)
+    env.set_seed(0)
+    data = env.rollout(steps, break_when_any_done=False)
+    recorded = {}
+    for e in range(episodes):
+        done = data["next", "done"][e, :, 0].clone()
+        done[-1] = True
+        end = int(done.nonzero()[0]) + 1
+        recorded[e] = {
+            "observation": data["observation"][e, :end].numpy(),
+            "action": data["next", "applied_action"][e, :end].numpy(),
+            "planned_action": data["action"][e, :end].numpy(),
+            "reward": data["next", "reward"][e, :end, 0].numpy(),
+            "done": done[:end].numpy(),
+            "success": np.zeros(end, bool),
+        }
+    add_chunk(folder, new_metadata(level=LEVEL, seed=0, episodes=episodes, expert={"name": "random"}), recorded)
+    return str(folder)
+
+
+@pytest.fixture(scope="module")
+def checkpoints(tmp_path_factory):
+    root = tmp_path_factory.mktemp("learned")
+    demos = random_demos(root / "demos")
+    ckpts = root / "checkpoints"
+    seed_dir = ckpts / TASK.replace("/", "_") / "seed0"
+
+    def run(kind, out, *extra):
+        args = [kind, "--task", TASK, "--demos", demos, "--out", str(seed_dir / out), "--steps", "2",
+                "--batch-size", "8", "--no-progress", *extra]
+        assert train(args) == 0
+
+    run("base", "base")
+    base = str(seed_dir / "base" / "final.pt")
+    for variant, out in (("full", "rapac"), ("lora", "rapac-lora"), ("target", "rapac-target")):
+        run("rapac", out, "--base", base, "--variant", variant)
+    run("a2c2", "a2c2", "--base", base)
+    return ckpts
+
+
+def test_every_learned_method_runs_through_the_executor(checkpoints, tmp_path, capsys):
+    torch.manual_seed(0)
+    args = ["--task", TASK, "--methods", "naive,rtc,a2c2,rapac", "--delays", "0,3", "--seeds", "0",
+            "--episodes", "2", "--num-envs", "2", "--checkpoints", str(checkpoints), "--out", str(tmp_path)]
+    assert evaluate(args) == 0
+    records = json.loads((tmp_path / "results.json").read_text())
+    assert {(r["method"], r["delay"]) for r in records} == {(m, d) for m in ("naive", "rtc", "a2c2", "rapac") for d in (0, 3)}
+    by_method = {r["method"]: r for r in records}
+    assert by_method["naive"]["checkpoint"].endswith("seed0/base/final.pt")
+    assert by_method["rtc"]["checkpoint"] == by_method["naive"]["checkpoint"]
+    assert by_method["a2c2"]["checkpoint"].endswith("seed0/a2c2/final.pt")
+    assert by_method["rapac"]["checkpoint"].endswith("seed0/rapac/final.pt")
+    assert all(r["action_noise"] == 0.1 and r["episodes"] == 2 for r in records)
+
+
+def test_ablation_rows_for_learned_methods(checkpoints, tmp_path, capsys):
+    args = ["--task", TASK, "--ablation", "--delays", "0,4", "--seeds", "0", "--episodes", "2", "--num-envs", "2",
+            "--checkpoints", str(checkpoints), "--out", str(tmp_path)]
+    assert evaluate(args) == 0
+    out = capsys.readouterr().out
+    assert "+ LoRA" in out and "+ response-aligned target" in out and "+ pending-action sequence" in out
+
+
+def test_missing_checkpoint_names_the_file(tmp_path):
+    with pytest.raises(FileNotFoundError, match=r"seed7/rapac/final.pt is missing"):
+        evaluate(["--task", TASK, "--methods", "rapac", "--delays", "0", "--seeds", "7", "--episodes", "1",
+                  "--checkpoints", str(tmp_path), "--out", str(tmp_path / "out")])

@@ -1,0 +1,139 @@
+"""Success rate of the MPPI expert per level, delay-free and on 4-step-stale states.
+
+Writes ``<out>/results.json`` after every episode (so an interrupted run resumes where it
+stopped: the same per-episode seeds, no episode run twice) and prints a markdown table.
+
+Example (from a shell):
+    python -m rapac_rl.experts.evaluate --levels cartpole_thrust --episodes 200 \\
+        --out runs/experts/eval
+    python -m rapac_rl.experts.evaluate --out runs/experts/eval --table   # table only
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import time
+from pathlib import Path
+
+# (delay d, request interval s, planner knows its committed actions)
+MODES: dict[str, tuple[int, int, bool]] = {
+    "free": (0, 1, False),
+    "stale4": (4, 4, False),
+    "stale4_aware": (4, 4, True),
+}
+ALL_LEVELS = (
+    "grasp_easy", "catapult", "cartpole_thrust", "hard_lunar_lander", "mjc_half_cheetah",
+    "mjc_swimmer", "mjc_walker", "h17_unicycle", "chain_lander", "catcher_v3", "trampoline",
+    "car_launch",
+)
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(
+        prog="python -m rapac_rl.experts.evaluate",
+        description="Success rate of the MPPI expert per Kinetix level and execution mode.")
+    parser.add_argument("--levels", nargs="+", default=list(ALL_LEVELS), metavar="LEVEL")
+    parser.add_argument("--modes", nargs="+", default=["free", "stale4"], choices=list(MODES),
+                        help="free: re-plan every step; stale4: re-plan every 4 steps from "
+                             "a state 4 steps old (request alignment); stale4_aware: same, "
+                             "planning through the 4 committed actions")
+    parser.add_argument("--episodes", type=int, default=200)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", type=Path, required=True, help="folder for results.json")
+    parser.add_argument("--samples", type=int, help="override the planner's sample count")
+    parser.add_argument("--horizon", type=int, help="override the planning horizon")
+    parser.add_argument("--iterations", type=int, help="override MPPI iterations per call")
+    parser.add_argument("--table", action="store_true", help="only print the table of --out")
+    return parser.parse_args(argv)
+
+
+def standard_error(successes: list[bool]) -> float:
+    """Binomial standard error of a success rate."""
+    n = len(successes)
+    if n == 0:
+        return float("nan")
+    p = sum(successes) / n
+    return math.sqrt(p * (1.0 - p) / n)
+
+
+def markdown_table(results: dict, modes: list[str] | None = None) -> str:
+    """One row per level: success rate +- standard error (episodes) for every mode."""
+    modes = modes or [m for m in MODES if any(m in r["modes"] for r in results.values())]
+    lines = ["| level | " + " | ".join(modes) + " |", "|---" * (len(modes) + 1) + "|"]
+    for level, r in results.items():
+        cells = []
+        for mode in modes:
+            runs = r["modes"].get(mode, {}).get("success", [])
+            if runs:
+                rate = sum(runs) / len(runs)
+                cells.append(f"{rate:.3f} ± {standard_error(runs):.3f} ({len(runs)})")
+            else:
+                cells.append("-")
+        lines.append(f"| {level} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def _save(path: Path, results: dict) -> None:
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(results, indent=1))
+    os.replace(tmp, path)
+
+
+def evaluate(args: argparse.Namespace) -> dict:
+    """Runs the missing episodes of every (level, mode) and returns all results."""
+    import torch
+
+    from rapac_rl.envs.kinetix import make_kinetix_env
+
+    from .config import expert_config
+    from .episodes import episode_seed, run_episode
+    from .mppi import MPPIExpert
+
+    torch.set_num_threads(1)
+    path = args.out / "results.json"
+    results = json.loads(path.read_text()) if path.exists() else {}
+    overrides = {k: getattr(args, k) for k in ("samples", "horizon", "iterations")
+                 if getattr(args, k) is not None}
+    for level in args.levels:
+        config = expert_config(level, **overrides)
+        entry = results.setdefault(level, {"config": config.to_dict(), "modes": {}})
+        if entry["config"] != config.to_dict():
+            raise SystemExit(f"{path} holds {level} with another expert config; use a new --out")
+        env = make_kinetix_env(level, num_envs=1)
+        expert = MPPIExpert(env, config)
+        for mode in args.modes:
+            delay, interval, committed = MODES[mode]
+            runs = entry["modes"].setdefault(mode, {"success": [], "steps": [], "seconds": []})
+            for episode in range(len(runs["success"]), args.episodes):
+                start = time.perf_counter()
+                outcome = run_episode(env, expert, episode_seed(args.seed, episode),
+                                      delay=delay, interval=interval, committed=committed)
+                runs["success"].append(outcome.success)
+                runs["steps"].append(outcome.steps)
+                runs["seconds"].append(round(time.perf_counter() - start, 2))
+                _save(path, results)
+                done = len(runs["success"])
+                if done % 10 == 0 or done == args.episodes:
+                    rate = sum(runs["success"]) / done
+                    print(f"{level} {mode}: {done}/{args.episodes} episodes, success "
+                          f"{rate:.3f} ± {standard_error(runs['success']):.3f}, "
+                          f"{sum(runs['seconds']) / sum(runs['steps']) * 1e3:.0f} ms/step",
+                          flush=True)
+    return results
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = parse_args(argv)
+    args.out.mkdir(parents=True, exist_ok=True)
+    if args.table:
+        results = json.loads((args.out / "results.json").read_text())
+    else:
+        results = evaluate(args)
+    print(markdown_table({k: v for k, v in results.items() if k in args.levels or args.table}))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,83 @@
+"""The demonstrations command: storage, metadata, resume after an interruption, loader."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+import torch
+
+import rapac_rl.demos as demos
+from rapac_rl.data import load_demos, read_metadata
+
+ARGS = ["kinetix/cartpole_thrust", "--chunk", "1", "--samples", "8", "--horizon", "8"]
+
+
+def record(out, episodes: int) -> None:
+    demos.main(ARGS + ["--episodes", str(episodes), "--out", str(out)])
+
+
+def test_help_is_fast():
+    code = "import sys, rapac_rl.demos as d; d.parse_args(['-h'])"
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, timeout=20)
+    assert b"--episodes" in done.stdout
+
+
+def test_demos_storage_and_loader(tmp_path):
+    record(tmp_path, 2)
+    data, meta = load_demos(tmp_path)
+    steps = sum(meta["episode_steps"].values())
+    assert meta["level"] == "cartpole_thrust" and meta["episodes"] == 2
+    assert meta["steps"] == steps == data.batch_size[0]
+    assert meta["expert"]["config"]["planner"]["samples"] == 8
+    assert data["observation"].shape == (steps, 108)
+    for key in ("action", "planned_action"):
+        assert data[key].shape == (steps, 6) and data[key].dtype == torch.float32
+    for key in ("reward", "done", "success"):
+        assert data[key].shape == (steps, 1)
+    assert data["episode"].tolist() == sorted(data["episode"].tolist())
+    ends = data["done"].squeeze(-1)
+    assert ends.sum() == 2 and bool(ends[-1])
+    assert data["step"][0] == 0 and data["success"].sum() == sum(meta["episode_success"].values())
+    # executed actions are the planned ones plus noise, clipped to the thruster range
+    assert (data["action"] != data["planned_action"]).any()
+    assert data["action"][:, 4:].min() >= 0
+
+
+def test_resume_after_interruption_continues_without_duplicates(tmp_path, monkeypatch):
+    record(tmp_path / "whole", 3)
+    original, calls = demos.record_episodes, []
+
+    def interrupted(*args, **kwargs):
+        if calls:
+            raise KeyboardInterrupt
+        calls.append(args[3])
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(demos, "record_episodes", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        record(tmp_path / "resumed", 3)
+    assert read_metadata(tmp_path / "resumed")["episodes"] == 1
+    monkeypatch.setattr(demos, "record_episodes", original)
+    record(tmp_path / "resumed", 3)
+
+    whole, _ = load_demos(tmp_path / "whole")
+    resumed, meta = load_demos(tmp_path / "resumed")
+    assert [c["episodes"] for c in meta["chunks"]] == [[0], [1], [2]]
+    assert torch.equal(whole["action"], resumed["action"])  # same per-episode seeds
+    assert torch.equal(whole["episode"], resumed["episode"])
+
+
+def test_resume_refuses_another_seed(tmp_path):
+    record(tmp_path, 1)
+    with pytest.raises(SystemExit):
+        demos.main(ARGS + ["--episodes", "2", "--out", str(tmp_path), "--seed", "1"])
+
+
+def test_workers_record_the_same_episodes(tmp_path):
+    record(tmp_path / "one", 2)
+    demos.main(ARGS + ["--episodes", "2", "--out", str(tmp_path / "two"), "--workers", "2"])
+    one, _ = load_demos(tmp_path / "one")
+    two, meta = load_demos(tmp_path / "two")
+    assert meta["episodes"] == 2 and torch.equal(one["action"], two["action"])

@@ -1,0 +1,77 @@
+"""The MPPI expert: it solves an easy level, plans without touching the real env, and
+its stale / committed execution modes do what they say."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from rapac_rl.envs.kinetix import make_kinetix_env
+from rapac_rl.experts import MPPIExpert, expert_config, run_episode
+from rapac_rl.experts.episodes import episode_seed
+from rapac_rl.experts.evaluate import markdown_table, standard_error
+
+torch.set_num_threads(1)
+
+
+def small_expert(level: str, seed: int = 0, **budget):
+    env = make_kinetix_env(level, num_envs=1, seed=seed)
+    budget = {"samples": 24, "horizon": 24, **budget}
+    return env, MPPIExpert(env, expert_config(level, **budget), seed=seed)
+
+
+def test_expert_solves_cartpole_thrust_with_noise():
+    env, expert = small_expert("cartpole_thrust")
+    outcomes = [run_episode(env, expert, episode_seed(0, e)) for e in range(4)]
+    # measured: 4/4 with this budget (64 samples: 1.00 over 200 episodes, docs/kinetix_experts.md)
+    assert sum(o.success for o in outcomes) >= 3
+    assert all(o.steps < 256 for o in outcomes if o.success)
+
+
+def test_planning_leaves_the_real_env_alone():
+    env = make_kinetix_env("cartpole_thrust", num_envs=2, seed=0)
+    td = env.reset()
+    for _ in range(5):
+        td = env.step(td.set("action", torch.rand(2, 6)))["next"].select("observation")
+    state, steps = env.get_physics_state(), env.step_counts
+    expert = MPPIExpert(env, expert_config("cartpole_thrust", samples=8, horizon=8), seed=0)
+    expert.plan(1, shift=0)
+    expert.act(0)
+    np.testing.assert_array_equal(env.get_physics_state(), state)
+    np.testing.assert_array_equal(env.step_counts, steps)
+
+
+def test_episodes_are_reproducible_from_their_seed():
+    env, expert = small_expert("cartpole_thrust", samples=8, horizon=8)
+    first = run_episode(env, expert, seed=3, max_steps=20, record=True)
+    run_episode(env, expert, seed=4, max_steps=20)  # another episode in between
+    again = run_episode(env, expert, seed=3, max_steps=20, record=True)
+    np.testing.assert_array_equal(first.records["action"], again.records["action"])
+
+
+def test_committed_actions_lead_the_chunk():
+    env, expert = small_expert("hard_lunar_lander", samples=8, horizon=8)
+    env.reset()
+    committed = np.zeros((3, 6))
+    committed[:, 4:] = [[0.2, 0.9], [0.3, 0.8], [0.4, 0.7]]
+    chunk = expert.plan(0, shift=0, committed=committed)
+    np.testing.assert_allclose(chunk[:3], committed)
+
+
+def test_stale_execution_replans_every_interval():
+    env, expert = small_expert("cartpole_thrust", samples=8, horizon=16)
+    calls = []
+    plan = expert.plan
+    expert.plan = lambda *a, **k: calls.append(k.get("shift")) or plan(*a, **k)
+    run_episode(env, expert, seed=0, delay=4, interval=4, max_steps=17)
+    assert calls == [0, 4, 4, 4, 4]  # t = 0, 4, 8, 12, 16
+    with pytest.raises(ValueError):
+        run_episode(env, expert, seed=0, delay=5, interval=4)
+
+
+def test_markdown_table_reports_rate_error_and_count():
+    results = {"catapult": {"modes": {"free": {"success": [True, True, False, True]}}}}
+    table = markdown_table(results)
+    assert "0.750 ± 0.217 (4)" in table
+    assert standard_error([True] * 10) == 0.0

@@ -19,6 +19,7 @@ MODULES = [
     "rapac_rl.policies.flow_policy",
     "rapac_rl.policies.normalizer",
     "rapac_rl.policies.pending_encoder",
+    "rapac_rl.policies.lora",
     "rapac_rl.policies.rapac",
     "rapac_rl.policies.checkpoint",
     "rapac_rl.baselines.rtc",

@@ -88,3 +88,52 @@ def test_peft_is_imported_lazily():
     code = ("import sys, rapac_rl.policies, rapac_rl.transforms, rapac_rl.baselines, rapac_rl.train; "
             "print('peft' in sys.modules)")
     assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip() == "False"
+
+
+def test_lora_layers_match_peft_names_and_function(tmp_path):
+    """The direct LoRA layer keeps peft's state-dict names and computes peft's LoRA (checkpoints unchanged)."""
+    from peft import LoraConfig, inject_adapter_in_model
+
+    actor, base = trained_rapac(tmp_path)
+    lora = actor.config.lora
+    reference = copy.deepcopy(base.net)
+    inject_adapter_in_model(LoraConfig(r=lora.rank, lora_alpha=lora.alpha, lora_dropout=lora.dropout,
+                                       target_modules=list(lora.targets), bias="none"), reference)
+    assert set(reference.state_dict()) == set(actor.policy.net.state_dict())
+    reference.load_state_dict(actor.policy.net.state_dict())
+    reference.eval()
+    x, t, obs = torch.randn(4, 8, ACTION_DIM), torch.rand(4), torch.randn(4, OBS_DIM)
+    feature = torch.randn(4, 8, base.config.channels)
+    assert torch.allclose(actor.policy.net(x, t, obs, feature), reference(x, t, obs, feature), atol=1e-5)
+
+
+def test_both_association_orders_agree(tmp_path):
+    from rapac_rl.policies.lora import LoRALinear, lora_layers
+
+    actor, _ = trained_rapac(tmp_path)
+    td = request_td(d=2)
+    composed = actor(td.clone())["action_chunk"]
+    LoRALinear.compose_factors = False
+    try:
+        factorized = actor(td.clone())["action_chunk"]
+    finally:
+        LoRALinear.compose_factors = True
+    assert torch.allclose(composed, factorized, atol=1e-5)
+    assert all(layer.lora_B.default.weight.abs().max() > 0 for layer in lora_layers(actor.policy.net))
+
+
+def test_merged_copy_folds_lora_and_keeps_the_encoder(tmp_path):
+    from rapac_rl.policies.lora import lora_layers
+
+    actor, _ = trained_rapac(tmp_path)
+    merged = actor.merged()
+    assert not lora_layers(merged.policy.net) and lora_layers(actor.policy.net)
+    assert merged.encoder is not None and merged.encoder is not actor.encoder
+    td = request_td(d=3)
+    assert torch.allclose(merged(td.clone())["action_chunk"], actor(td.clone())["action_chunk"], atol=1e-5)
+    with pytest.raises(RuntimeError, match="merged"):
+        with merged.compensation(False):
+            pass
+    with actor.compensation(False):  # the original still bypasses
+        off = actor(td.clone())["action_chunk"]
+    assert not torch.allclose(off, merged(td.clone())["action_chunk"])

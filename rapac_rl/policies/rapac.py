@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import copy
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 
@@ -12,7 +13,7 @@ from tensordict.utils import NestedKey
 from torch import nn
 
 from rapac_rl.policies.flow_policy import FlowActor, FlowPolicy
-from rapac_rl.policies.lora import LoRAConfig, add_lora, lora_state_dict, set_lora_enabled
+from rapac_rl.policies.lora import LoRAConfig, add_lora, lora_state_dict, merge_lora, set_lora_enabled
 from rapac_rl.policies.pending_encoder import PendingEncoder, PendingEncoderConfig
 
 
@@ -73,8 +74,9 @@ class RAPACActor(FlowActor):
     writes ``"action_chunk"`` (env units). The pathway is on for every delay, ``d = 0``
     included; inside ``with actor.compensation(False):`` the adapters are off and the
     encoder is skipped, which gives the frozen base's chunk bit for bit for the same noise.
-    LoRA stays unmerged. Pending actions are normalized with the base's action normalizer
-    and zeroed in the empty slots, as in training.
+    LoRA stays unmerged (:meth:`merged` gives a folded copy for inference). Pending
+    actions are normalized with the base's action normalizer and zeroed in the empty
+    slots, as in training.
 
     Args:
         policy: the base; LoRA is injected into ``policy.net`` in place and its weights freeze.
@@ -124,6 +126,20 @@ class RAPACActor(FlowActor):
             self.pending_keys = (root + ("actions",), root + ("mask",))
             self.in_keys = [*self.in_keys, *self.pending_keys]
         self._enabled = True
+        self.is_merged = False
+
+    def merged(self) -> RAPACActor:
+        """A copy for inference with every LoRA update folded into its base weight (``W + (alpha/r) B A``).
+
+        The pending encoder still runs. The copy shares nothing with this actor but the noise
+        generator; it cannot bypass its pathway (``compensation(False)`` raises), since its
+        base weights are no longer the frozen base's.
+        """
+        memo = {} if self.generator is None else {id(self.generator): self.generator}
+        actor = copy.deepcopy(self, memo)
+        actor.policy.net = merge_lora(actor.policy.net)
+        actor.is_merged = True
+        return actor
 
     @contextlib.contextmanager
     def compensation(self, enabled: bool) -> Iterator[RAPACActor]:
@@ -136,6 +152,8 @@ class RAPACActor(FlowActor):
             self._set_enabled(previous)
 
     def _set_enabled(self, enabled: bool) -> None:
+        if self.is_merged and not enabled:
+            raise RuntimeError("a merged RAPACActor cannot bypass its pathway; use the unmerged actor")
         self._enabled = bool(enabled)
         set_lora_enabled(self.policy.net, self._enabled)
 

@@ -26,6 +26,10 @@ MODULES = [
     "rapac_rl.baselines.a2c2",
     "rapac_rl.data.samples",
     "rapac_rl.data.demos",
+    "rapac_rl.experts.config",
+    "rapac_rl.experts.cost",
+    "rapac_rl.experts.mppi",
+    "rapac_rl.experts.episodes",
 ]
 
 

@@ -30,6 +30,17 @@ MODULES = [
     "rapac_rl.experts.cost",
     "rapac_rl.experts.mppi",
     "rapac_rl.experts.episodes",
+    "rapac_rl.envs.robomimic.tasks",
+    "rapac_rl.envs.robomimic.suite",
+    "rapac_rl.envs.robomimic.env",
+    "rapac_rl.envs.robomimic.writer",
+    "rapac_rl.experts.robomimic.control",
+    "rapac_rl.experts.robomimic.machine",
+    "rapac_rl.experts.robomimic.can",
+    "rapac_rl.experts.robomimic.square",
+    "rapac_rl.experts.robomimic.transport",
+    "rapac_rl.experts.robomimic.episodes",
+    "rapac_rl.data.robomimic_hdf5",
 ]
 
 

@@ -7,8 +7,10 @@ simulators of another (robosuite, pymunk).
 from __future__ import annotations
 
 import importlib
+from typing import TYPE_CHECKING
 
-from torchrl.envs import EnvBase
+if TYPE_CHECKING:
+    from torchrl.envs import EnvBase
 
 # family -> (module, factory name, task-list name)
 _FAMILIES: dict[str, tuple[str, str, str]] = {
@@ -28,7 +30,7 @@ def _family(name: str) -> tuple[str, object]:
     return task, importlib.import_module(_FAMILIES[family][0])
 
 
-def make_env(name: str, num_envs: int = 1, seed: int | None = None, **kwargs) -> EnvBase:
+def make_env(name: str, num_envs: int = 1, seed: int | None = None, **kwargs) -> "EnvBase":
     """Builds the torchrl env ``name`` (e.g. ``"kinetix/cartpole_thrust"``) with ``num_envs`` copies."""
     task, module = _family(name)
     factory = getattr(module, _FAMILIES[name.partition("/")[0]][1])

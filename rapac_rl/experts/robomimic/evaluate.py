@@ -5,7 +5,7 @@ episodes already in ``<out>/<task>.json`` and gives the same figures as one long
 
 Example:
     python -m rapac_rl.experts.robomimic.evaluate --task can --episodes 200 \\
-        --out runs/robomimic_experts/
+        --out results/robomimic_experts/
 """
 
 from __future__ import annotations
@@ -59,7 +59,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--task", required=True, choices=("can", "square", "transport"))
     parser.add_argument("--episodes", type=int, default=200)
     parser.add_argument("--seed", type=int, default=0, help="episode i uses seed + i")
-    parser.add_argument("--out", type=Path, default=Path("runs/robomimic_experts"))
+    parser.add_argument("--out", type=Path, default=Path("results/robomimic_experts"))
     args = parser.parse_args(argv)
     print(json.dumps(evaluate(args.task, args.episodes, args.out, args.seed), indent=1))
 

@@ -10,7 +10,6 @@ from torchrl.envs import GymEnv, ParallelEnv, TransformedEnv
 from torchrl.envs.utils import check_env_specs
 
 from counting_env import CountingEnv
-from rapac_rl.policies import ChunkActor
 from rapac_rl.rollouts import EpisodeReducer, collect_episodes
 from rapac_rl.transforms import DelayedActionChunk, UniformDelay
 from test_delayed_action_chunk import check_against_reference, make_actor

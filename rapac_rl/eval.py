@@ -2,8 +2,9 @@
 
 Every cell (task, method, delay, seed) runs ``--episodes`` episodes through
 ``DelayedActionChunk`` with torchrl collectors and is appended to ``OUT/results.json`` as
-soon as it finishes; a rerun skips finished cells. A table (mean +- std across seeds)
-is printed and ``OUT/success_vs_delay.png`` is drawn.
+soon as it finishes; a rerun skips finished cells. A table (mean +- std across seeds, and
+with several tasks their equal-weight mean) is printed and ``OUT/success_vs_delay.png``
+is drawn.
 """
 
 from __future__ import annotations
@@ -13,7 +14,27 @@ import sys
 import time
 from pathlib import Path
 
-DEFAULT_TASK = "gym/Pendulum-v1"
+DEFAULT_TASK = "kinetix/cartpole_thrust"
+DEFAULT_CHECKPOINTS = Path("pretrained")
+"""The small checkpoint set shipped with the repository (one training seed on the default task)."""
+
+
+def parse_tasks(text: str) -> list[str]:
+    """``"kinetix/a,kinetix/b"`` -> both; ``"kinetix/all"`` -> the 12 Kinetix levels."""
+    from rapac_rl.envs import list_envs
+
+    tasks: list[str] = []
+    for name in filter(None, text.split(",")):
+        if name.endswith("/all"):
+            family = [t for t in list_envs() if t.startswith(name[: -len("all")])]
+            if not family:
+                raise argparse.ArgumentTypeError(f"no tasks in family {name!r}")
+            tasks += family
+        else:
+            tasks.append(name)
+    if not tasks:
+        raise argparse.ArgumentTypeError(f"no task in {text!r}")
+    return list(dict.fromkeys(tasks))
 
 
 def parse_int_list(text: str) -> list[int]:
@@ -31,24 +52,33 @@ def parse_int_list(text: str) -> list[int]:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="python -m rapac_rl.eval",
-        description=__doc__.split("\n\n")[0] + "\n\nWith no arguments: a scripted chunk planner "
-        "on gym/Pendulum-v1 (naive, pending-aware, response-blind), d = 0..4, 3 seeds x 50 episodes.",
+        description=__doc__.split("\n\n")[0] + "\n\nWith no arguments: Naive, RTC, A2C2 and RAPAC-DP "
+        f"on {DEFAULT_TASK} from the shipped checkpoints ({DEFAULT_CHECKPOINTS}/), d = 0..4, 100 episodes "
+        "per cell. gym/Pendulum-v1 compares a scripted planner (naive, pending-aware, response-blind).",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("--task", default=DEFAULT_TASK, help="environment name (default: %(default)s)")
-    parser.add_argument("--methods", default="naive,pending-aware,response-blind", help="comma-separated methods (default: %(default)s)")
+    parser.add_argument("--task", type=parse_tasks, default=[DEFAULT_TASK],
+                        help="environment name(s), comma-separated; kinetix/all is the 12 levels (default: %s)" % DEFAULT_TASK)
+    parser.add_argument("--methods", default=None,
+                        help="comma-separated methods (default: the task's main comparison: naive,rtc,a2c2,rapac; "
+                        "naive,pending-aware,response-blind on gym/Pendulum-v1)")
     parser.add_argument("--delays", type=parse_int_list, default=parse_int_list("0-4"), help="delays in control steps, e.g. 0-4 (default: 0-4)")
-    parser.add_argument("--seeds", type=parse_int_list, default=[0, 1, 2], help="evaluation seeds, e.g. 0,1,2 (default: 0,1,2)")
-    parser.add_argument("--episodes", type=int, default=50, help="episodes per cell (default: %(default)s)")
+    parser.add_argument("--seeds", type=parse_int_list, default=[0],
+                        help="seeds, e.g. 0,1,2: the training seed of learned methods' checkpoints, and the "
+                        "rollout seed (default: 0)")
+    parser.add_argument("--episodes", type=int, default=100, help="episodes per cell (default: %(default)s)")
     parser.add_argument("--horizon", type=int, default=8, help="chunk length H (default: %(default)s)")
     parser.add_argument("--execute", type=int, default=4, help="steps between requests K (default: %(default)s)")
     parser.add_argument("--action-noise", type=float, default=None,
                         help="std of noise on executed actions (default: the task's, 0.3 on Pendulum, 0.1 on Kinetix as in RTC)")
     parser.add_argument("--num-envs", type=int, default=25, help="env copies per worker (default: %(default)s)")
     parser.add_argument("--workers", type=int, default=1, help="collector processes; >1 uses MultiSyncCollector (default: %(default)s)")
-    parser.add_argument("--out", type=Path, default=None, help="output folder (default: runs/eval/<task>)")
-    parser.add_argument("--checkpoints", type=Path, default=Path("checkpoints"),
-                        help="trained policies, as CHECKPOINTS/<task>/seed<s>/<method>/final.pt (default: %(default)s)")
+    parser.add_argument("--out", type=Path, default=None,
+                        help="output folder (default: runs/eval/<task>, runs/eval/<family>_<n>tasks for several)")
+    parser.add_argument("--checkpoints", type=Path, default=DEFAULT_CHECKPOINTS,
+                        help="trained policies, as CHECKPOINTS/<task>/seed<s>/<trained>/final.pt; python -m "
+                        "rapac_rl.train writes them under checkpoints/ in docs/results (default: %(default)s, "
+                        "the shipped set)")
     parser.add_argument("--ablation", action="store_true",
                         help="run the cumulative variants of the paper's Table I instead of --methods and print that table")
     return parser
@@ -66,42 +96,50 @@ def main(argv: list[str] | None = None) -> int:
     from rapac_rl.envs import make_env
     from torchrl.envs import Compose
 
-    from rapac_rl.methods import MethodContext, ablation_rows, default_action_noise, methods_for
+    from rapac_rl.methods import MethodContext, ablation_rows, default_action_noise, default_methods, methods_for
     from rapac_rl.results import (
         ResultStore, format_ablation_table, format_table, plot_success_vs_delay, standard_error, summarize,
     )
     from rapac_rl.rollouts import collect_episodes, success_rate
     from rapac_rl.transforms import DelayedActionChunk
 
-    available = methods_for(args.task)
-    names = [m for _, m in ablation_rows(args.task)] if args.ablation else [m for m in args.methods.split(",") if m]
+    tasks = args.task
+    families = {methods_for(t) is methods_for(tasks[0]) for t in tasks}
+    if families != {True}:
+        raise SystemExit(f"--task mixes tasks with different method sets: {tasks}")
+    available = methods_for(tasks[0])
+    if args.ablation:
+        names = [m for _, m in ablation_rows(tasks[0])]
+    else:
+        names = [m for m in (args.methods or ",".join(default_methods(tasks[0]))).split(",") if m]
     unknown = [m for m in names if m not in available]
     if unknown:
-        raise SystemExit(f"unknown method(s) {unknown} for {args.task}; available: {sorted(available)}")
-    noise = default_action_noise(args.task) if args.action_noise is None else args.action_noise
-    out = args.out or Path("runs/eval") / args.task.replace("/", "_")
+        raise SystemExit(f"unknown method(s) {unknown} for {tasks[0]}; available: {sorted(available)}")
+    out = args.out or Path("runs/eval") / (
+        tasks[0].replace("/", "_") if len(tasks) == 1 else f"{tasks[0].split('/')[0]}_{len(tasks)}tasks")
     store = ResultStore(out / "results.json")
-    cells = [(m, d, s) for s in args.seeds for m in names for d in args.delays]
-    todo = [c for c in cells if not store.has(task=args.task, method=c[0], delay=c[1], seed=c[2])]
-    print(f"{args.task}: {len(cells)} cells, {len(cells) - len(todo)} already in {store.path}")
-    for name, delay, seed in tqdm(todo, desc="cells"):
+    cells = [(t, m, d, s) for t in tasks for s in args.seeds for m in names for d in args.delays]
+    todo = [c for c in cells if not store.has(task=c[0], method=c[1], delay=c[2], seed=c[3])]
+    print(f"{', '.join(tasks)}: {len(cells)} cells, {len(cells) - len(todo)} already in {store.path}")
+    for task, name, delay, seed in tqdm(todo, desc="cells"):
         method = available[name]
-        built = method.build(MethodContext(args.task, seed, args.horizon, args.execute, args.checkpoints))
+        noise = default_action_noise(task) if args.action_noise is None else args.action_noise
+        built = method.build(MethodContext(task, seed, args.horizon, args.execute, args.checkpoints))
 
-        def create_env(delay=delay, built=built):
-            env = make_env(args.task, num_envs=args.num_envs, action_noise=noise)
+        def create_env(task=task, noise=noise, delay=delay, built=built):
+            env = make_env(task, num_envs=args.num_envs, action_noise=noise)
             executor = DelayedActionChunk(args.horizon, args.execute, delay, alignment=built.alignment)
             return env.append_transform(Compose(built.corrector(), executor) if built.corrector else executor)
 
         start = time.time()
         records = collect_episodes(
             create_env, built.actor, args.episodes,
-            num_workers=args.workers, seed=seed, description=f"{name} d={delay} seed={seed}",
+            num_workers=args.workers, seed=seed, description=f"{task} {name} d={delay} seed={seed}",
         )
         rate, se = success_rate(records)
         store.add(
             {
-                "task": args.task, "method": name, "delay": delay, "seed": seed,
+                "task": task, "method": name, "delay": delay, "seed": seed,
                 "episodes": len(records), "success_rate": rate, "success_se": standard_error(rate, len(records)),
                 "mean_return": sum(r.episode_return for r in records) / len(records),
                 "starved_steps": sum(r.starved_steps for r in records),
@@ -110,7 +148,8 @@ def main(argv: list[str] | None = None) -> int:
                 "seconds": round(time.time() - start, 2),
             }
         )
-    wanted = [r for r in store.records if r["task"] == args.task and r["method"] in names and r["delay"] in args.delays and r["seed"] in args.seeds]
+    wanted = [r for r in store.records if r["task"] in tasks and r["method"] in names
+              and r["delay"] in args.delays and r["seed"] in args.seeds]
     summary = summarize(wanted)
     print(format_table(summary, args.delays))
     if args.ablation:
@@ -118,9 +157,9 @@ def main(argv: list[str] | None = None) -> int:
         low, high = delays[: (len(delays) + 1) // 2], delays[(len(delays) + 1) // 2 :]
         if not high:
             raise SystemExit(f"--ablation needs at least two delays, got {delays}")
-        print(format_ablation_table(wanted, ablation_rows(args.task), low, high, sorted({delays[0], low[-1], delays[-1]})))
+        print(format_ablation_table(wanted, ablation_rows(tasks[0]), low, high, sorted({delays[0], low[-1], delays[-1]})))
     plot = out / "success_vs_delay.png"
-    plot_success_vs_delay(summary, args.task, plot, f"{args.task} (H={args.horizon}, K={args.execute})")
+    plot_success_vs_delay(summary, plot, f"H={args.horizon}, K={args.execute}")
     print(f"results: {store.path}\nplot: {plot}")
     return 0
 

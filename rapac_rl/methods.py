@@ -4,8 +4,10 @@ A method gives a chunk actor, the alignment its chunks need, optionally a per-st
 corrector placed inside the executor (A2C2), and the checkpoint it came from.
 
 - ``gym/Pendulum-v1``: a scripted model-based planner (no learning), the default.
-- ``kinetix/<level>``: the learned policies, loaded from
-  ``CHECKPOINTS/<task>/seed<s>/<method>/final.pt`` as ``python -m rapac_rl.train`` writes them.
+- ``kinetix/<level>`` and ``robomimic/<task>``: the learned policies, loaded from
+  ``CHECKPOINTS/<task>/seed<s>/<method>/final.pt`` as ``python -m rapac_rl.train`` writes them
+  (flow policies on Kinetix, diffusion transformers with a two-frame observation history on
+  RoboMimic).
 """
 
 from __future__ import annotations
@@ -26,7 +28,8 @@ class BuiltMethod:
     alignment: str
     checkpoint: str | None = None
     corrector: Callable[[], Transform] | None = field(default=None)
-    """Builds a fresh per-step corrector for each env, placed inside the executor."""
+    """Builds, for each env, the transform placed inside the executor, before it: A2C2's per-step
+    correction and the observation history the actor reads, where it needs them."""
 
 
 @dataclass(frozen=True)
@@ -94,8 +97,24 @@ def _learned(trained: str, rtc_mask: str | None = None) -> Callable[[MethodConte
         rtc = RTCConfig(execute=ctx.execute, mask=rtc_mask) if rtc_mask else None
         generator = torch.Generator().manual_seed(ctx.seed)
         actor = load_actor(path, task=ctx.task, rtc=rtc, generator=generator)
-        corrector = actor.correction if hasattr(actor, "correction") else None
-        return BuiltMethod(ChunkActor(actor), actor.alignment, str(path), corrector)
+        return BuiltMethod(ChunkActor(actor), actor.alignment, str(path), _env_side(actor))
+
+    return build
+
+
+def _env_side(actor) -> Callable[[], Transform] | None:
+    """What the actor needs before the executor: its observation history and A2C2's correction."""
+    frames = actor.policy.obs_horizon
+    if frames == 1:
+        return getattr(actor, "correction", None)
+
+    def build() -> Transform:
+        from torchrl.envs import Compose
+
+        from rapac_rl.transforms import ObservationHistory
+
+        history = ObservationHistory(frames, out_key=actor.observation_key)
+        return Compose(history, actor.correction()) if hasattr(actor, "correction") else history
 
     return build
 
@@ -103,7 +122,7 @@ def _learned(trained: str, rtc_mask: str | None = None) -> Callable[[MethodConte
 LEARNED_METHODS = {
     m.name: m
     for m in (
-        Method("naive", "frozen flow base policy, request-aligned (Naive async)", _learned("base")),
+        Method("naive", "frozen base policy, request-aligned (Naive async)", _learned("base")),
         Method("rtc", "RTC guidance on the frozen base (soft prefix weights), request-aligned", _learned("base", "soft")),
         Method("rtc-hard", "RTC guidance with a hard prefix mask, request-aligned", _learned("base", "hard")),
         Method("a2c2", "frozen base + A2C2 per-step residual correction, request-aligned", _learned("a2c2")),
@@ -122,6 +141,8 @@ LEARNED_ABLATION = [
 
 def default_action_noise(task: str) -> float:
     """The executed-action noise std a task is evaluated with unless told otherwise."""
+    if task.startswith("robomimic/"):
+        return 0.0
     return 0.3 if task == "gym/Pendulum-v1" else 0.1
 
 
@@ -129,12 +150,16 @@ def methods_for(task: str) -> dict[str, Method]:
     """The methods available on ``task``."""
     if task == "gym/Pendulum-v1":
         return PENDULUM_METHODS
-    if task.startswith("kinetix/"):
+    if task.startswith(("kinetix/", "robomimic/")):
         return LEARNED_METHODS
     raise ValueError(
-        f"no evaluation methods for task {task!r}; available: gym/Pendulum-v1 and kinetix/<level> "
-        "(robomimic/* comes with issue [4])"
+        f"no evaluation methods for task {task!r}; available: gym/Pendulum-v1, kinetix/<level> and robomimic/<task>"
     )
+
+
+def default_methods(task: str) -> list[str]:
+    """The methods ``python -m rapac_rl.eval`` compares on ``task`` when ``--methods`` is not given."""
+    return list(PENDULUM_METHODS) if methods_for(task) is PENDULUM_METHODS else ["naive", "rtc", "a2c2", "rapac"]
 
 
 def ablation_rows(task: str) -> list[tuple[str, str]]:

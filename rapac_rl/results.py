@@ -111,24 +111,37 @@ def standard_error(rate: float, episodes: int) -> float:
     return math.sqrt(max(rate * (1 - rate), 0.0) / episodes)
 
 
-def plot_success_vs_delay(summary: dict, task: str, path: Path, title: str) -> None:
-    """Success versus delay per method: mean line, std band across seeds."""
+def plot_success_vs_delay(summary: dict, path: Path, title: str) -> None:
+    """Success versus delay per method: mean line and std band across seeds, one panel per
+    task (the equal-weight task mean first when there are several)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(5, 3.5), dpi=120)
-    ax.set_xticks(sorted({d for t, _, d in summary if t == task}))
-    for method in sorted({m for t, m, _ in summary if t == task}):
-        delays = sorted(d for t, m, d in summary if t == task and m == method)
-        mean = [summary[(task, method, d)]["mean"] for d in delays]
-        std = [summary[(task, method, d)]["std"] for d in delays]
-        ax.plot(delays, mean, marker="o", label=method)
-        ax.fill_between(delays, [m - s for m, s in zip(mean, std)], [m + s for m, s in zip(mean, std)], alpha=0.2)
-    ax.set(xlabel="inference delay d (control steps)", ylabel="success rate", ylim=(-0.02, 1.02), title=title)
-    ax.grid(alpha=0.3)
-    ax.legend()
+    tasks = sorted({t for t, _, _ in summary}, key=lambda t: (t != "mean", t))
+    columns = min(4, len(tasks))
+    rows = -(-len(tasks) // columns)
+    fig, axes = plt.subplots(rows, columns, figsize=(4.2 * columns, 3.2 * rows), dpi=110, squeeze=False)
+    methods = sorted({m for _, m, _ in summary})
+    for ax, task in zip(axes.flat, tasks):
+        ax.set_xticks(sorted({d for t, _, d in summary if t == task}))
+        for i, method in enumerate(methods):
+            delays = sorted(d for t, m, d in summary if t == task and m == method)
+            if not delays:
+                continue
+            mean = [summary[(task, method, d)]["mean"] for d in delays]
+            std = [summary[(task, method, d)]["std"] for d in delays]
+            ax.plot(delays, mean, marker="o", color=f"C{i}", label=method)
+            ax.fill_between(delays, [m - s for m, s in zip(mean, std)], [m + s for m, s in zip(mean, std)],
+                            color=f"C{i}", alpha=0.2)
+        name = f"mean of {len(tasks) - 1} tasks" if task == "mean" else task
+        ax.set(xlabel="inference delay d (control steps)", ylabel="success rate", ylim=(-0.02, 1.02), title=name)
+        ax.grid(alpha=0.3)
+    for ax in list(axes.flat)[len(tasks):]:
+        ax.axis("off")
+    axes.flat[0].legend(fontsize="small")
+    fig.suptitle(title)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".tmp.png")

@@ -8,12 +8,12 @@ import sys
 
 import pytest
 
-from rapac_rl.eval import main, parse_int_list
+from rapac_rl.eval import main, parse_int_list, parse_tasks
 from rapac_rl.results import ResultStore, summarize
 
 
 def run_eval(out, *extra):
-    return main(["--delays", "0,4", "--seeds", "0", "--episodes", "4", "--num-envs", "2",
+    return main(["--task", "gym/Pendulum-v1", "--delays", "0,4", "--seeds", "0", "--episodes", "4", "--num-envs", "2",
                  "--methods", "naive,pending-aware", "--out", str(out), *extra])
 
 
@@ -51,6 +51,16 @@ def test_bad_arguments_fail_clearly(tmp_path):
         main(["--delays", "5", "--out", str(tmp_path)])
     with pytest.raises(Exception, match="expected integers"):
         parse_int_list("zero")
+    with pytest.raises(SystemExit, match="mixes tasks"):
+        main(["--task", "gym/Pendulum-v1,kinetix/catapult", "--out", str(tmp_path)])
+
+
+def test_task_lists_and_families():
+    assert parse_tasks("kinetix/catapult,gym/Pendulum-v1,kinetix/catapult") == ["kinetix/catapult", "gym/Pendulum-v1"]
+    levels = parse_tasks("kinetix/all")
+    assert len(levels) == 12 and all(t.startswith("kinetix/") for t in levels)
+    with pytest.raises(Exception, match="no tasks in family 'nothing/all'"):
+        parse_tasks("nothing/all")
 
 
 def test_help_is_fast_and_complete():
@@ -77,6 +87,6 @@ def test_ablation_table_averages_within_seed_then_across_seeds():
 
 
 def test_ablation_flag_runs_the_table_rows(tmp_path, capsys):
-    assert main(["--ablation", "--delays", "0,4", "--seeds", "0", "--episodes", "2", "--num-envs", "2", "--out", str(tmp_path)]) == 0
+    assert main(["--task", "gym/Pendulum-v1", "--ablation", "--delays", "0,4", "--seeds", "0", "--episodes", "2", "--num-envs", "2", "--out", str(tmp_path)]) == 0
     out = capsys.readouterr().out
     assert "Low (0-0)" in out and "+ pending-action sequence" in out

@@ -13,12 +13,12 @@ from rapac_rl.envs import make_env
 from rapac_rl.eval import main as evaluate
 from rapac_rl.train import main as train
 
-TASK, LEVEL = "kinetix/cartpole_thrust", "cartpole_thrust"
+TASK, OTHER = "kinetix/cartpole_thrust", "kinetix/hard_lunar_lander"
 
 
-def random_demos(folder, episodes=4, steps=40):
-    """Random-thrust episodes of the real level, in the demonstrations format."""
-    env = make_env(TASK, num_envs=episodes, seed=0)
+def random_demos(folder, task=TASK, episodes=4, steps=40):
+    """Random-action episodes of the real level, in the demonstrations format."""
+    env = make_env(task, num_envs=episodes, seed=0)
     env.set_seed(0)
     data = env.rollout(steps, break_when_any_done=False)
     recorded = {}
@@ -34,27 +34,29 @@ def random_demos(folder, episodes=4, steps=40):
             "done": done[:end].numpy(),
             "success": np.zeros(end, bool),
         }
-    add_chunk(folder, new_metadata(level=LEVEL, seed=0, episodes=episodes, expert={"name": "random"}), recorded)
+    add_chunk(folder, new_metadata(level=task.split("/")[1], seed=0, episodes=episodes, expert={"name": "random"}), recorded)
     return str(folder)
 
 
 @pytest.fixture(scope="module")
 def checkpoints(tmp_path_factory):
     root = tmp_path_factory.mktemp("learned")
-    demos = random_demos(root / "demos")
     ckpts = root / "checkpoints"
-    seed_dir = ckpts / TASK.replace("/", "_") / "seed0"
+    for task in (TASK, OTHER):
+        demos = random_demos(root / "demos" / task.split("/")[1], task)
+        seed_dir = ckpts / task.replace("/", "_") / "seed0"
 
-    def run(kind, out, *extra):
-        args = [kind, "--task", TASK, "--demos", demos, "--out", str(seed_dir / out), "--steps", "2",
-                "--batch-size", "8", "--no-progress", *extra]
-        assert train(args) == 0
+        def run(kind, out, *extra):
+            args = [kind, "--task", task, "--demos", demos, "--out", str(seed_dir / out), "--steps", "2",
+                    "--batch-size", "8", "--no-progress", *extra]
+            assert train(args) == 0
 
-    run("base", "base")
-    base = str(seed_dir / "base" / "final.pt")
-    for variant, out in (("full", "rapac"), ("lora", "rapac-lora"), ("target", "rapac-target")):
-        run("rapac", out, "--base", base, "--variant", variant)
-    run("a2c2", "a2c2", "--base", base)
+        run("base", "base")
+        base = str(seed_dir / "base" / "final.pt")
+        variants = (("full", "rapac"), ("lora", "rapac-lora"), ("target", "rapac-target")) if task == TASK else (("full", "rapac"),)
+        for variant, out in variants:
+            run("rapac", out, "--base", base, "--variant", variant)
+        run("a2c2", "a2c2", "--base", base)
     return ckpts
 
 
@@ -71,6 +73,19 @@ def test_every_learned_method_runs_through_the_executor(checkpoints, tmp_path, c
     assert by_method["a2c2"]["checkpoint"].endswith("seed0/a2c2/final.pt")
     assert by_method["rapac"]["checkpoint"].endswith("seed0/rapac/final.pt")
     assert all(r["action_noise"] == 0.1 and r["episodes"] == 2 for r in records)
+
+
+def test_several_tasks_give_their_equal_weight_mean(checkpoints, tmp_path, capsys):
+    args = ["--task", f"{TASK},{OTHER}", "--delays", "0", "--seeds", "0", "--episodes", "2", "--num-envs", "2",
+            "--checkpoints", str(checkpoints), "--out", str(tmp_path)]
+    assert evaluate(args) == 0
+    records = json.loads((tmp_path / "results.json").read_text())
+    assert {(r["task"], r["method"]) for r in records} == {(t, m) for t in (TASK, OTHER) for m in ("naive", "rtc", "a2c2", "rapac")}
+    rows = {" ".join(line.split()[:2]): line for line in capsys.readouterr().out.splitlines()}
+    for m in ("naive", "rapac"):
+        rate = sum(r["success_rate"] for r in records if r["method"] == m) / 2
+        assert f"{rate:.3f}" in rows[f"mean {m}"]
+    assert (tmp_path / "success_vs_delay.png").stat().st_size > 0
 
 
 def test_ablation_rows_for_learned_methods(checkpoints, tmp_path, capsys):

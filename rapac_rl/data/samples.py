@@ -6,7 +6,9 @@ last step flagged as padding; a :class:`~torchrl.data.SliceSampler` draws window
 steps), and the :class:`DelayConditionedSamples` transform turns each window and a delay
 ``d`` drawn uniformly from ``0..max_delay`` into
 
-- ``"observation"`` ``[B, O]``: the normalized observation at the window's start ``t``;
+- ``"observation"`` ``[B, O]``: the normalized observation at the window's start ``t``
+  (``[B, To, O]``: ``o_{t-To+1} .. o_t`` for a policy with an observation history of
+  ``To`` frames, the episode's first observation repeated before its start);
 - ``("target", "actions")`` ``[B, H, A]``: normalized ``a_{t+d} .. a_{t+d+H-1}``, and
   ``("target", "is_pad")`` ``[B, H]``: the entries past the episode's end (they repeat its
   last action);
@@ -56,6 +58,25 @@ def pad_episodes(demos: TensorDictBase, pad: int, episode_key: str = "episode") 
     out = demos.select("observation", "action", episode_key)[index].to_tensordict()
     out.set("is_pad", torch.cat(is_pad))
     return out
+
+
+def history_index(episode: torch.Tensor, frames: int) -> torch.Tensor:
+    """Indices ``[T, frames]`` of ``o_{t-frames+1} .. o_t`` for flat steps of contiguous episodes ``[T]``.
+
+    Before an episode's first step the index stays at that step (the first observation
+    repeats, as :func:`rapac_rl.transforms.ObservationHistory` pads at a reset).
+
+    Examples:
+        >>> import torch
+        >>> history_index(torch.tensor([0, 0, 0, 1, 1]), 2).tolist()
+        [[0, 0], [0, 1], [1, 2], [3, 3], [3, 4]]
+    """
+    steps = torch.arange(episode.numel(), device=episode.device)
+    starts = torch.ones_like(episode, dtype=torch.bool)
+    starts[1:] = episode[1:] != episode[:-1]
+    first = torch.cummax(torch.where(starts, steps, 0), 0).values
+    index = steps.unsqueeze(-1) - torch.arange(frames - 1, -1, -1, device=episode.device)
+    return torch.maximum(index, first.unsqueeze(-1))
 
 
 def delay_conditioned(
@@ -134,6 +155,7 @@ def sample_buffer(
     obs_norm: Normalizer,
     action_norm: Normalizer,
     generator: torch.Generator | None = None,
+    obs_horizon: int = 1,
 ) -> ReplayBuffer:
     """A replay buffer whose ``sample()`` returns ``batch_size`` delay-conditioned samples.
 
@@ -144,6 +166,8 @@ def sample_buffer(
         batch_size: samples per batch.
         obs_norm, action_norm: the base policy's normalizers.
         generator: seeds the slices and the delays.
+        obs_horizon: observation frames per sample; above 1 each step's observation is
+            replaced by its history (:func:`history_index`) before the buffer is filled.
 
     Examples:
         >>> import torch
@@ -157,6 +181,9 @@ def sample_buffer(
         (torch.Size([16, 8, 2]), torch.Size([16, 4]))
     """
     window = max_delay + horizon
+    if obs_horizon > 1:
+        demos = demos.select("observation", "action", "episode").to_tensordict()
+        demos.set("observation", demos.get("observation")[history_index(demos.get("episode"), obs_horizon)])
     padded = pad_episodes(demos, window - 1)
     rb = ReplayBuffer(
         storage=LazyTensorStorage(padded.shape[0]),

@@ -35,7 +35,7 @@ def __getattr__(name: str):
 
 
 def make_robomimic_env(task: str, num_envs: int = 1, seed: int | None = None,
-                       parallel: bool | None = None, **kwargs: Any) -> EnvBase:
+                       parallel: bool | None = None, action_noise: float = 0.0, **kwargs: Any) -> EnvBase:
     """Builds ``task`` with ``num_envs`` copies.
 
     Args:
@@ -46,10 +46,14 @@ def make_robomimic_env(task: str, num_envs: int = 1, seed: int | None = None,
             (``set_seed(seed)``: copy ``i`` of a batched env gets ``seed + i``).
         parallel: run copies in worker processes (default when ``num_envs > 1``);
             ``False`` steps them serially in this process.
+        action_noise: std of Gaussian noise on every executed action
+            (:class:`~rapac_rl.transforms.ActionNoise` around the env; none at 0).
         **kwargs: :class:`RobomimicEnv` arguments (``horizon``, ``terminate_on_success``,
             ``return_state``, robosuite overrides).
     """
-    from torchrl.envs import ParallelEnv, SerialEnv
+    from torchrl.envs import ParallelEnv, SerialEnv, TransformedEnv
+
+    from rapac_rl.transforms import ActionNoise
 
     from .env import RobomimicEnv
 
@@ -61,6 +65,8 @@ def make_robomimic_env(task: str, num_envs: int = 1, seed: int | None = None,
         create = functools.partial(RobomimicEnv, task, seed=seed, **kwargs)
         batched = ParallelEnv if parallel is None or parallel else SerialEnv
         env = batched(num_envs, create)
+    if action_noise > 0:
+        env = TransformedEnv(env, ActionNoise(action_noise))
     if seed is not None:
         env.set_seed(seed)
     return env

@@ -41,6 +41,13 @@ MODULES = [
     "rapac_rl.experts.robomimic.transport",
     "rapac_rl.experts.robomimic.episodes",
     "rapac_rl.data.robomimic_hdf5",
+    "rapac_rl.data.task_demos",
+    "rapac_rl.policies.generator_actor",
+    "rapac_rl.policies.dit",
+    "rapac_rl.policies.diffusion_policy",
+    "rapac_rl.policies.pending_tokens",
+    "rapac_rl.policies.ema",
+    "rapac_rl.transforms.observation_history",
 ]
 
 

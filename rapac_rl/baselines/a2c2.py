@@ -16,8 +16,8 @@ from tensordict.utils import NestedKey
 from torch import nn
 from torchrl.envs.transforms import Transform
 
-from rapac_rl.data.samples import pad_episodes
-from rapac_rl.policies.flow_policy import FlowActor, FlowPolicy
+from rapac_rl.data.samples import history_index, pad_episodes
+from rapac_rl.policies.generator_actor import ChunkGenerator, GeneratorActor
 from rapac_rl.policies.normalizer import Normalizer
 
 
@@ -121,16 +121,17 @@ class A2C2Correction(Transform):
         return tensordict.set(self.action_key, action + residual * self.action_norm.scale)
 
 
-class A2C2Actor(FlowActor):
-    """The frozen base actor together with its trained correction head.
+class A2C2Actor(GeneratorActor):
+    """The frozen base actor (either family) together with its trained correction head.
 
     The actor writes the base's chunks; :meth:`correction` builds the transform to compose
-    with the executor (a fresh one per env, sharing the head). Alignment ``"request"``.
+    with the executor (a fresh one per env, sharing the head). The head sees the latest
+    observation alone, whatever history the base conditions on. Alignment ``"request"``.
     """
 
     alignment = "request"
 
-    def __init__(self, policy: FlowPolicy, head: A2C2Head, **kwargs):
+    def __init__(self, policy: ChunkGenerator, head: A2C2Head, **kwargs):
         super().__init__(policy, **kwargs)
         self.head = head
 
@@ -147,14 +148,16 @@ class A2C2Actor(FlowActor):
 @torch.no_grad()
 def a2c2_samples(
     demos: TensorDictBase,
-    policy: FlowPolicy,
+    policy: ChunkGenerator,
     generator: torch.Generator | None = None,
     batch_size: int = 1024,
 ) -> TensorDict:
     """Per-step training samples for the head, with base chunks sampled on demo observations.
 
-    For every demo step ``t`` the frozen base samples a chunk from ``o_t``; each of its
-    entries ``k`` whose step ``t + k`` is in the same episode gives one sample:
+    For every demo step ``t`` the frozen base samples a chunk from ``o_t`` (from
+    ``o_{t-To+1} .. o_t`` for a base with an observation history, the first observation
+    repeated before an episode's start); each of its entries ``k`` whose step ``t + k``
+    is in the same episode gives one sample:
     ``"observation"`` = normalized ``o_{t+k}``, ``"base_action"`` = the chunk's entry ``k``
     (normalized), ``"index"`` = ``k`` ``[1]``, ``"target"`` = normalized ``a_{t+k}`` minus it.
 
@@ -173,11 +176,12 @@ def a2c2_samples(
     is_pad = padded.get("is_pad")
     starts = (~is_pad).nonzero().squeeze(-1)
     obs = policy.obs_norm.normalize(padded.get("observation"))
+    condition = obs if policy.obs_horizon == 1 else obs[history_index(padded.get("episode"), policy.obs_horizon)]
     actions = policy.action_norm.normalize(padded.get("action"))
     chunks = []
     for part in starts.split(batch_size):
         noise = torch.randn((part.numel(), horizon, policy.config.action_dim), generator=generator)
-        chunks.append(policy.sample(obs[part], noise))
+        chunks.append(policy.sample(condition[part], noise, generator=generator))
     chunk = torch.cat(chunks)
     steps = starts.unsqueeze(-1) + torch.arange(horizon)
     valid = ~is_pad[steps]

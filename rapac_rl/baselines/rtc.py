@@ -1,4 +1,9 @@
-"""Real-Time Chunking: inference-time guidance of a frozen flow policy toward the planned queue."""
+"""Real-Time Chunking: inference-time guidance of a frozen base policy toward the planned queue.
+
+Flow bases are guided at each Euler step (RTC's own formulation); diffusion bases at each
+denoising step, on the predicted clean sample ``x0`` (the same weighted error, pulled back
+through ``x0``'s dependence on the noisy chunk, added to the predicted noise).
+"""
 
 from __future__ import annotations
 
@@ -9,7 +14,9 @@ import torch
 from tensordict import TensorDictBase
 from tensordict.utils import NestedKey
 
-from rapac_rl.policies.flow_policy import FlowActor, FlowPolicy
+from rapac_rl.policies.diffusion_policy import DiffusionPolicy
+from rapac_rl.policies.flow_policy import FlowPolicy
+from rapac_rl.policies.generator_actor import ChunkGenerator, GeneratorActor
 
 MASKS = ("soft", "hard")
 
@@ -60,17 +67,74 @@ def guidance_scale(t: float, beta: float) -> float:
     return min(beta, (1 - t) / t * (t**2 + (1 - t) ** 2) / (1 - t) ** 2)
 
 
-class RTCActor(FlowActor):
+def diffusion_guidance_scale(alpha_bar: float, beta: float) -> float:
+    """``min(beta, 1 / sqrt(1 - alpha_bar))``: the weight of the pulled-back error in epsilon units.
+
+    The error's score-space weight is ``1 / r^2`` with PiGDM's ``r^2 = 1 - alpha_bar`` (the
+    variance of ``x0`` given ``x_k`` under the prior), and ``eps = -sqrt(1 - alpha_bar) score``.
+    """
+    return beta if alpha_bar >= 1 else min(beta, 1 / math.sqrt(1 - alpha_bar))
+
+
+def guided_flow_sample(policy: FlowPolicy, obs: torch.Tensor, noise: torch.Tensor, target: torch.Tensor,
+                       weights: torch.Tensor, beta: float) -> torch.Tensor:
+    """RTC's guided Euler integration of a flow policy toward ``target`` with per-entry ``weights``."""
+    x, dt = noise, 1.0 / policy.steps
+    for t in policy.times(noise.shape[:-2], noise.device):
+        scale = guidance_scale(float(t.flatten()[0]) if t.numel() else 0.0, beta)
+        with torch.enable_grad():
+            x_in = x.detach().requires_grad_(True)
+            v = policy.net(x_in, t, obs)
+            x1 = x_in + (1 - t[..., None, None]) * v
+            (pull,) = torch.autograd.grad(x1, x_in, weights * (target - x1))
+        x = x + dt * (v.detach() + scale * pull)
+    return x
+
+
+def guided_diffusion_sample(policy: DiffusionPolicy, obs: torch.Tensor, noise: torch.Tensor, target: torch.Tensor,
+                            weights: torch.Tensor, beta: float,
+                            generator: torch.Generator | None = None) -> torch.Tensor:
+    """RTC on a diffusion policy: at each denoising step, guidance on the predicted clean sample.
+
+    With ``x0 = (x_k - sqrt(1 - abar_k) eps) / sqrt(abar_k)``, the weighted error
+    ``W (Y - x0)`` is pulled back through ``x0``'s vector-Jacobian product with respect to
+    ``x_k``: subtracting it from ``eps`` with weight :func:`diffusion_guidance_scale` moves
+    ``x0`` by ``sqrt(1 - abar_k) / sqrt(abar_k)`` times as much. That move is taken within
+    the range the sampler clips ``x0`` to (``[-1, 1]``), and the sampler steps with the
+    noise that gives the moved ``x0``; so the guidance never steers ``x0`` where the
+    sampler would clip it while its noise term kept the unclipped push (which makes DDIM
+    diverge when the net's ``x0`` is poor at high noise).
+    """
+    scheduler = policy.inference_scheduler
+    limit = scheduler.config.clip_sample_range if scheduler.config.clip_sample else math.inf
+    x = noise
+    for k in scheduler.timesteps:
+        alpha_bar = float(scheduler.alphas_cumprod[k])
+        signal, spread = math.sqrt(alpha_bar), math.sqrt(1 - alpha_bar)
+        with torch.enable_grad():
+            x_in = x.detach().requires_grad_(True)
+            eps = policy.net(x_in, k, obs)
+            x0 = (x_in - spread * eps) / signal
+            (pull,) = torch.autograd.grad(x0, x_in, weights * (target - x0))
+        x0, shift = x0.detach(), spread / signal * diffusion_guidance_scale(alpha_bar, beta) * pull
+        moved = (x0 + shift).clamp(-limit, limit) - x0.clamp(-limit, limit)
+        x = scheduler.step(eps.detach() - signal / spread * moved, k, x, generator=generator).prev_sample
+    return x
+
+
+class RTCActor(GeneratorActor):
     """The frozen base with RTC guidance toward ``("queue", "actions")`` at each request.
 
-    At each Euler step, with ``x1 = x_t + (1 - t) v(x_t)``, the weighted error
+    Flow base: at each Euler step, with ``x1 = x_t + (1 - t) v(x_t)``, the weighted error
     ``W (Y - x1)`` against the normalized queue ``Y`` is pulled back through ``x1``'s
     vector-Jacobian product with respect to ``x_t`` and added to ``v`` with weight
-    :func:`guidance_scale`. ``W`` is :func:`prefix_weights` for the request's delay times the
-    queue mask. Executed with ``alignment="request"``.
+    :func:`guidance_scale` (:func:`guided_flow_sample`). Diffusion base: the same on the
+    predicted clean sample at each denoising step (:func:`guided_diffusion_sample`). ``W``
+    is :func:`prefix_weights` for the request's delay times the queue mask. Executed with
+    ``alignment="request"``.
 
     Args:
-        policy: the frozen base.
+        policy: the frozen base (either family).
         config: beta, execute horizon and mask.
 
     Examples:
@@ -89,10 +153,10 @@ class RTCActor(FlowActor):
 
     def __init__(
         self,
-        policy: FlowPolicy,
+        policy: ChunkGenerator,
         config: RTCConfig,
         *,
-        observation_key: NestedKey = "observation",
+        observation_key: NestedKey | None = None,
         chunk_key: NestedKey = "action_chunk",
         queue_key: NestedKey = "queue",
         delay_key: NestedKey = ("pending", "delay"),
@@ -112,13 +176,6 @@ class RTCActor(FlowActor):
         target = policy.action_norm.normalize(tensordict.get(self.queue_keys[0]))
         weights = prefix_weights(tensordict.get(self.delay_key), policy.config.horizon, c.execute, c.mask)
         weights = (weights * tensordict.get(self.queue_keys[1])).unsqueeze(-1)
-        x, dt = noise, 1.0 / policy.steps
-        for t in policy.times(noise.shape[:-2], noise.device):
-            scale = guidance_scale(float(t.flatten()[0]) if t.numel() else 0.0, c.beta)
-            with torch.enable_grad():
-                x_in = x.detach().requires_grad_(True)
-                v = policy.net(x_in, t, obs)
-                x1 = x_in + (1 - t[..., None, None]) * v
-                (pull,) = torch.autograd.grad(x1, x_in, weights * (target - x1))
-            x = x + dt * (v.detach() + scale * pull)
-        return x
+        if policy.family == "dit":
+            return guided_diffusion_sample(policy, obs, noise, target, weights, c.beta, self.generator)
+        return guided_flow_sample(policy, obs, noise, target, weights, c.beta)

@@ -3,7 +3,8 @@
 Every checkpoint is a dict with ``format``, ``kind`` (``"base"``, ``"rapac"``, ``"a2c2"``),
 ``task``, ``spec`` (constructor arguments), ``state`` (tensors) and optionally ``train``
 (step, optimizer state, RNG state: what resuming needs). Base checkpoints also carry
-``hash``, a SHA-256 of their spec and weights. Adapter checkpoints (``rapac``, ``a2c2``)
+``hash``, a SHA-256 of their spec and weights; their spec's ``family`` names the base
+(``"dit"`` for a :class:`~rapac_rl.policies.DiffusionPolicy`; absent means a flow policy). Adapter checkpoints (``rapac``, ``a2c2``)
 hold only their own weights and record their base under ``base``: ``path``, ``relpath``
 (from the adapter's folder) and ``hash``; loading them onto any other base fails.
 Writes are atomic (a temporary file, then ``os.replace``).
@@ -18,10 +19,18 @@ from pathlib import Path
 
 import torch
 
+from rapac_rl.policies.diffusion_policy import DiffusionActor, DiffusionPolicy
 from rapac_rl.policies.flow_policy import FlowActor, FlowPolicy
+from rapac_rl.policies.generator_actor import ChunkGenerator, GeneratorActor
 
 FORMAT = "rapac_rl.checkpoint/1"
 KINDS = ("base", "rapac", "a2c2")
+
+#: Base families: the policy class a base spec rebuilds, and the actor of its Naive method.
+FAMILIES: dict[str, tuple[type, type]] = {
+    "flow": (FlowPolicy, FlowActor),
+    "dit": (DiffusionPolicy, DiffusionActor),
+}
 
 
 class CheckpointError(ValueError):
@@ -105,14 +114,24 @@ def read_checkpoint(path: str | Path, *, kind: str | None = None, task: str | No
     return data
 
 
-def _policy(data: dict) -> FlowPolicy:
-    policy = FlowPolicy.from_spec(data["spec"])
+def _family(spec: dict) -> tuple[type, type]:
+    family = spec.get("family", "flow")
+    if family not in FAMILIES:
+        raise CheckpointError(f"unknown base family {family!r}; known: {sorted(FAMILIES)}")
+    return FAMILIES[family]
+
+
+def _policy(data: dict) -> ChunkGenerator:
+    policy = _family(data["spec"])[0].from_spec(data["spec"])
     policy.load_state_dict(data["state"])
     return policy.eval().requires_grad_(False)
 
 
-def load_policy(path: str | Path, *, task: str | None = None) -> FlowPolicy:
-    """The frozen base :class:`FlowPolicy` of a base checkpoint (eval mode, no grad)."""
+def load_policy(path: str | Path, *, task: str | None = None) -> ChunkGenerator:
+    """The frozen base policy (:class:`FlowPolicy` or :class:`DiffusionPolicy`) of a base checkpoint.
+
+    In eval mode, no grad.
+    """
     return _policy(read_checkpoint(path, kind="base", task=task))
 
 
@@ -149,10 +168,11 @@ def load_actor(
     rtc=None,
     noise_key=None,
     generator: torch.Generator | None = None,
-) -> FlowActor:
+) -> GeneratorActor:
     """Rebuilds the actor a checkpoint was trained as, in eval mode.
 
-    - ``base`` checkpoint: a :class:`~rapac_rl.policies.FlowActor` (Naive), or with
+    - ``base`` checkpoint: a :class:`~rapac_rl.policies.FlowActor` or
+      :class:`~rapac_rl.policies.DiffusionActor` (Naive), or with
       ``rtc=RTCConfig(...)`` an :class:`~rapac_rl.baselines.RTCActor` on it;
     - ``rapac``: a :class:`~rapac_rl.policies.RAPACActor` of its variant on its base;
     - ``a2c2``: an :class:`~rapac_rl.baselines.A2C2Actor` (base chunks, plus ``correction()``).
@@ -168,7 +188,7 @@ def load_actor(
         base: for adapters, load onto this base file instead of the recorded one (it must
             be the same base: same hash).
         rtc: an :class:`~rapac_rl.baselines.RTCConfig` (base checkpoints only).
-        noise_key, generator: as :class:`~rapac_rl.policies.FlowActor`.
+        noise_key, generator: as :class:`~rapac_rl.policies.GeneratorActor`.
     """
     data = read_checkpoint(path, task=task)
     kind, keys = data["kind"], {"noise_key": noise_key, "generator": generator}
@@ -176,7 +196,7 @@ def load_actor(
         raise CheckpointError(f"RTC guides a base policy; {path} is a {kind!r} checkpoint")
     if kind == "base":
         if rtc is None:
-            actor = FlowActor(_policy(data), **keys)
+            actor = _family(data["spec"])[1](_policy(data), **keys)
         else:
             from rapac_rl.baselines.rtc import RTCActor
 

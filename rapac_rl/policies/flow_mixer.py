@@ -15,6 +15,12 @@ MIXER_SIZES: dict[str, dict[str, int]] = {
     "paper": {"channels": 256, "blocks": 4, "token_hidden": 64, "channel_hidden": 512},
 }
 
+#: Every linear projection of :class:`FlowMixer` (the LoRA targets of RAPAC on a flow base).
+MIXER_LINEARS = (
+    "action_proj", "obs_proj", "time_fc1", "time_fc2", "token_fc1", "token_fc2",
+    "channel_fc1", "channel_fc2", "modulation", "final_modulation", "out_proj",
+)
+
 
 @dataclass(frozen=True)
 class FlowMixerConfig:

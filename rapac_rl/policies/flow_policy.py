@@ -2,14 +2,18 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import torch
-from tensordict import TensorDictBase
-from tensordict.nn import TensorDictModuleBase
-from tensordict.utils import NestedKey
 from torch import nn
 
-from rapac_rl.policies.flow_mixer import FlowMixer, FlowMixerConfig
+from rapac_rl.policies.flow_mixer import MIXER_LINEARS, FlowMixer, FlowMixerConfig
+from rapac_rl.policies.generator_actor import GeneratorActor
 from rapac_rl.policies.normalizer import Normalizer
+from rapac_rl.policies.pending_encoder import PendingEncoder, PendingEncoderConfig
+
+if TYPE_CHECKING:
+    from rapac_rl.policies.rapac import RAPACConfig
 
 
 class FlowPolicy(nn.Module):
@@ -18,7 +22,10 @@ class FlowPolicy(nn.Module):
     Flow time runs from noise (``t = 0``) to data (``t = 1``): ``x_t = (1 - t) x_0 + t x_1``
     and the net regresses the velocity ``x_1 - x_0``. Sampling integrates ``steps`` Euler
     steps from the given noise. Observations and actions are normalized with the
-    normalizers it carries (fit them on the demonstrations before training).
+    normalizers it carries (fit them on the demonstrations before training). It conditions
+    on the current observation only (``obs_horizon = 1``); RAPAC's ``condition`` is the
+    :class:`~rapac_rl.policies.PendingEncoder`'s feature ``[*B, H, channels]``, added to the
+    mixer's input projection.
 
     Args:
         config: the velocity net's shape.
@@ -33,6 +40,9 @@ class FlowPolicy(nn.Module):
         >>> policy.sample(torch.randn(5, 3), torch.randn(5, 4, 2)).shape
         torch.Size([5, 4, 2])
     """
+
+    family = "flow"
+    lora_targets = MIXER_LINEARS
 
     def __init__(
         self, config: FlowMixerConfig, steps: int = 5, obs_mode: str = "meanstd", action_mode: str = "minmax"
@@ -49,11 +59,16 @@ class FlowPolicy(nn.Module):
         self.action_norm.fit(actions)
         return self
 
+    @property
+    def obs_horizon(self) -> int:
+        """Observation frames the policy conditions on: 1 (the current observation)."""
+        return 1
+
     def loss(
         self,
         obs: torch.Tensor,
         target: torch.Tensor,
-        feature: torch.Tensor | None = None,
+        condition: torch.Tensor | None = None,
         generator: torch.Generator | None = None,
     ) -> torch.Tensor:
         """Flow-matching loss on normalized observations ``[B, O]`` and target chunks ``[B, H, A]``."""
@@ -61,19 +76,36 @@ class FlowPolicy(nn.Module):
         t = torch.rand(target.shape[:-2], generator=generator, device=target.device)
         tt = t[..., None, None]
         x_t = (1 - tt) * noise + tt * target
-        velocity = self.net(x_t, t, obs, feature)
+        velocity = self.net(x_t, t, obs, condition)
         return nn.functional.mse_loss(velocity, target - noise)
 
     def times(self, batch_shape: torch.Size, device: torch.device) -> list[torch.Tensor]:
         """The Euler grid: flow times ``t_i = i / steps`` for ``i < steps``, each ``[*batch_shape]``."""
         return [torch.full(batch_shape, i / self.steps, device=device) for i in range(self.steps)]
 
-    def sample(self, obs: torch.Tensor, noise: torch.Tensor, feature: torch.Tensor | None = None) -> torch.Tensor:
-        """Integrates the flow from ``noise`` ``[*B, H, A]`` to a normalized chunk."""
+    def sample(
+        self,
+        obs: torch.Tensor,
+        noise: torch.Tensor,
+        condition: torch.Tensor | None = None,
+        generator: torch.Generator | None = None,
+    ) -> torch.Tensor:
+        """Integrates the flow from ``noise`` ``[*B, H, A]`` to a normalized chunk.
+
+        The Euler integration is deterministic given the noise; ``generator`` is accepted
+        for the interface that diffusion samplers share (they draw per-step noise from it).
+        """
         x, dt = noise, 1.0 / self.steps
         for t in self.times(noise.shape[:-2], noise.device):
-            x = x + dt * self.net(x, t, obs, feature)
+            x = x + dt * self.net(x, t, obs, condition)
         return x
+
+    def pending_encoder(self, pathway: RAPACConfig) -> PendingEncoder:
+        """RAPAC's encoder for this base: ``pathway.max_delay`` pending actions, each projected to a
+        ``pathway.slot_dim`` feature, mapped to an ``H x channels`` input feature."""
+        c = self.config
+        return PendingEncoder(PendingEncoderConfig(action_dim=c.action_dim, horizon=c.horizon, channels=c.channels,
+                                                   max_delay=pathway.max_delay, slot_dim=pathway.slot_dim))
 
     def spec(self) -> dict:
         """The constructor arguments (JSON-able), as checkpoints store them."""
@@ -85,22 +117,13 @@ class FlowPolicy(nn.Module):
         return cls(FlowMixerConfig(**spec["net"]), spec["steps"], spec["obs_mode"], spec["action_mode"])
 
 
-class FlowActor(TensorDictModuleBase):
+class FlowActor(GeneratorActor):
     """A torchrl actor around a :class:`FlowPolicy`: reads ``"observation"``, writes ``"action_chunk"``.
 
     Chunks are in env units (de-normalized). Wrap it in
     :class:`~rapac_rl.policies.ChunkActor` to run it only at request steps. Executed with
-    ``alignment="request"`` (the chunk starts at the request step).
-
-    Args:
-        policy: the generator.
-
-    Keyword Args:
-        observation_key: where the observation is read.
-        chunk_key: where the chunk is written.
-        noise_key: if set, the initial noise ``[*B, H, A]`` is read from this key (for exact
-            comparisons); otherwise it is drawn with ``generator``.
-        generator: the noise generator (the global one if None).
+    ``alignment="request"`` (the chunk starts at the request step). Arguments as
+    :class:`~rapac_rl.policies.generator_actor.GeneratorActor`.
 
     Examples:
         >>> import torch
@@ -111,38 +134,3 @@ class FlowActor(TensorDictModuleBase):
         >>> actor(td)["action_chunk"].shape
         torch.Size([4, 8, 2])
     """
-
-    alignment = "request"
-
-    def __init__(
-        self,
-        policy: FlowPolicy,
-        *,
-        observation_key: NestedKey = "observation",
-        chunk_key: NestedKey = "action_chunk",
-        noise_key: NestedKey | None = None,
-        generator: torch.Generator | None = None,
-    ):
-        super().__init__()
-        self.policy = policy
-        self.observation_key, self.noise_key, self.generator = observation_key, noise_key, generator
-        self.in_keys = [observation_key] + ([noise_key] if noise_key is not None else [])
-        self.out_keys = [chunk_key]
-
-    def noise(self, tensordict: TensorDictBase) -> torch.Tensor:
-        """The initial noise of the flow for the rows of ``tensordict``."""
-        if self.noise_key is not None:
-            return tensordict.get(self.noise_key)
-        c = self.policy.config
-        shape = (*tensordict.shape, c.horizon, c.action_dim)
-        return torch.randn(shape, generator=self.generator, device=tensordict.device)
-
-    def generate(self, obs: torch.Tensor, noise: torch.Tensor, tensordict: TensorDictBase) -> torch.Tensor:
-        """A normalized chunk from normalized observations and noise (subclasses add conditioning)."""
-        return self.policy.sample(obs, noise)
-
-    @torch.no_grad()
-    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        obs = self.policy.obs_norm.normalize(tensordict.get(self.observation_key))
-        chunk = self.generate(obs, self.noise(tensordict), tensordict)
-        return tensordict.set(self.out_keys[0], self.policy.action_norm.denormalize(chunk))

@@ -1,4 +1,4 @@
-"""LoRA adapters on the linear projections of a frozen flow net.
+"""LoRA adapters on the linear projections of a frozen base net (flow mixer or diffusion transformer).
 
 :class:`LoRALinear` is a small direct implementation rather than peft's LoRA layer. Through
 peft, RAPAC's unmerged chunk cost 1.4-2.6x the base's; most of that came from the order
@@ -18,31 +18,31 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-#: Every linear projection of :class:`~rapac_rl.policies.flow_mixer.FlowMixer`.
-MIXER_LINEARS = (
-    "action_proj", "obs_proj", "time_fc1", "time_fc2", "token_fc1", "token_fc2",
-    "channel_fc1", "channel_fc2", "modulation", "final_modulation", "out_proj",
-)
-
 #: peft's name for the single adapter, kept in the state-dict names.
 ADAPTER = "default"
 
 
 @dataclass(frozen=True)
 class LoRAConfig:
-    """Paper, Implementation Details: rank 16, alpha 16, dropout 0.05."""
+    """Paper, Implementation Details: rank 16, alpha 16, dropout 0.05.
+
+    ``targets`` names the adapted linears by attribute name; ``None`` means the base
+    policy's own ``lora_targets`` (every projection of its net), which
+    :class:`~rapac_rl.policies.RAPACActor` fills in.
+    """
 
     rank: int = 16
     alpha: int = 16
     dropout: float = 0.05
-    targets: tuple[str, ...] = MIXER_LINEARS
+    targets: tuple[str, ...] | None = None
 
     def to_dict(self) -> dict:
-        return {**asdict(self), "targets": list(self.targets)}
+        return {**asdict(self), "targets": None if self.targets is None else list(self.targets)}
 
     @classmethod
     def from_dict(cls, data: dict) -> LoRAConfig:
-        return cls(**{**data, "targets": tuple(data["targets"])})
+        targets = data.get("targets")
+        return cls(**{**data, "targets": None if targets is None else tuple(targets)})
 
 
 class LoRALinear(nn.Module):
@@ -129,6 +129,9 @@ def add_lora(net: nn.Module, config: LoRAConfig) -> nn.Module:
     ``token_fc1``), as peft's ``target_modules`` does. Returns ``net``; only its ``lora_A``
     / ``lora_B`` parameters then require grad.
     """
+    if config.targets is None:
+        raise ValueError("LoRAConfig.targets is None: name the linears to adapt (RAPACActor uses the base's "
+                         "lora_targets)")
     targets = set(config.targets)
     found = 0
     for module in list(net.modules()):

@@ -1,20 +1,20 @@
-"""RAPAC-DP: a frozen flow policy plus the compensation pathway (pending encoder + LoRA)."""
+"""RAPAC-DP: a frozen base policy (flow or diffusion) plus the compensation pathway (pending encoder + LoRA)."""
 
 from __future__ import annotations
 
 import contextlib
 import copy
 from collections.abc import Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from typing import Any
 
 import torch
 from tensordict import TensorDictBase
 from tensordict.utils import NestedKey
 from torch import nn
 
-from rapac_rl.policies.flow_policy import FlowActor, FlowPolicy
+from rapac_rl.policies.generator_actor import ChunkGenerator, GeneratorActor
 from rapac_rl.policies.lora import LoRAConfig, add_lora, lora_state_dict, merge_lora, set_lora_enabled
-from rapac_rl.policies.pending_encoder import PendingEncoder, PendingEncoderConfig
 
 
 @dataclass(frozen=True)
@@ -38,7 +38,11 @@ VARIANTS = {
 
 @dataclass(frozen=True)
 class RAPACConfig:
-    """The compensation pathway: which Table I variant, d_max, slot size and LoRA settings."""
+    """The compensation pathway: which Table I variant, d_max, slot size (flow bases) and LoRA settings.
+
+    ``lora.targets = None`` (the default) adapts every projection the base lists in its
+    ``lora_targets``; the actor stores the resolved names in its ``config``.
+    """
 
     variant: str = "full"
     max_delay: int = 4
@@ -67,10 +71,16 @@ class RAPACConfig:
         return cls(**{**data, "lora": LoRAConfig.from_dict(data["lora"])})
 
 
-class RAPACActor(FlowActor):
-    """A frozen :class:`FlowPolicy` with RAPAC's compensation pathway, as a torchrl actor.
+class RAPACActor(GeneratorActor):
+    """A frozen base policy with RAPAC's compensation pathway, as a torchrl actor.
 
-    Reads ``"observation"`` and (variant ``"full"``) ``("pending", "actions" | "mask")``,
+    The base is either family: a :class:`~rapac_rl.policies.FlowPolicy` (the encoder's
+    feature is added to the mixer's input projection) or a
+    :class:`~rapac_rl.policies.DiffusionPolicy` (one memory token per pending slot,
+    appended to the transformer's condition memory); the base builds its own encoder
+    (``policy.pending_encoder``) and takes the encoder's output as ``condition``.
+
+    Reads the base's observation key and (variant ``"full"``) ``("pending", "actions" | "mask")``,
     writes ``"action_chunk"`` (env units). The pathway is on for every delay, ``d = 0``
     included; inside ``with actor.compensation(False):`` the adapters are off and the
     encoder is skipped, which gives the frozen base's chunk bit for bit for the same noise.
@@ -83,7 +93,7 @@ class RAPACActor(FlowActor):
         config: the pathway.
 
     Keyword Args:
-        as :class:`FlowActor`, plus ``pending_key``.
+        as :class:`~rapac_rl.policies.generator_actor.GeneratorActor`, plus ``pending_key``.
 
     Examples:
         >>> import torch
@@ -102,10 +112,10 @@ class RAPACActor(FlowActor):
 
     def __init__(
         self,
-        policy: FlowPolicy,
+        policy: ChunkGenerator,
         config: RAPACConfig,
         *,
-        observation_key: NestedKey = "observation",
+        observation_key: NestedKey | None = None,
         chunk_key: NestedKey = "action_chunk",
         pending_key: NestedKey = "pending",
         noise_key: NestedKey | None = None,
@@ -113,15 +123,14 @@ class RAPACActor(FlowActor):
     ):
         super().__init__(policy, observation_key=observation_key, chunk_key=chunk_key,
                          noise_key=noise_key, generator=generator)
+        if config.lora.targets is None:
+            config = replace(config, lora=replace(config.lora, targets=tuple(policy.lora_targets)))
         self.config = config
         self.alignment = config.spec.alignment
         add_lora(policy.net, config.lora)
         self.encoder = None
         if config.spec.pending:
-            c = policy.config
-            self.encoder = PendingEncoder(PendingEncoderConfig(
-                action_dim=c.action_dim, horizon=c.horizon, channels=c.channels,
-                max_delay=config.max_delay, slot_dim=config.slot_dim))
+            self.encoder = policy.pending_encoder(config)
             root = (pending_key,) if isinstance(pending_key, str) else tuple(pending_key)
             self.pending_keys = (root + ("actions",), root + ("mask",))
             self.in_keys = [*self.in_keys, *self.pending_keys]
@@ -157,8 +166,11 @@ class RAPACActor(FlowActor):
         self._enabled = bool(enabled)
         set_lora_enabled(self.policy.net, self._enabled)
 
-    def pending_feature(self, pending: torch.Tensor, mask: torch.Tensor) -> torch.Tensor | None:
-        """The encoder's feature from normalized, zero-padded pending actions (None without encoder)."""
+    def pending_condition(self, pending: torch.Tensor, mask: torch.Tensor) -> Any:
+        """The encoder's output for the base (its ``condition``) from normalized, zero-padded pending actions.
+
+        None without an encoder (variants ``"lora"`` and ``"target"``).
+        """
         return None if self.encoder is None else self.encoder(pending, mask)
 
     def normalize_pending(self, pending: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
@@ -168,17 +180,20 @@ class RAPACActor(FlowActor):
 
     def generate(self, obs: torch.Tensor, noise: torch.Tensor, tensordict: TensorDictBase) -> torch.Tensor:
         if not self._enabled:
-            return self.policy.sample(obs, noise)
-        feature = None
+            return self.policy.sample(obs, noise, generator=self.generator)
+        condition = None
         if self.encoder is not None:
             mask = tensordict.get(self.pending_keys[1])
-            feature = self.pending_feature(self.normalize_pending(tensordict.get(self.pending_keys[0]), mask), mask)
-        return self.policy.sample(obs, noise, feature)
+            condition = self.pending_condition(self.normalize_pending(tensordict.get(self.pending_keys[0]), mask), mask)
+        return self.policy.sample(obs, noise, condition, generator=self.generator)
 
     def loss(self, batch: TensorDictBase, generator: torch.Generator | None = None) -> torch.Tensor:
-        """The base's flow loss on a batch of :mod:`rapac_rl.data.samples` (already normalized)."""
-        feature = self.pending_feature(batch.get(("pending", "actions")), batch.get(("pending", "mask")))
-        return self.policy.loss(batch.get("observation"), batch.get(("target", "actions")), feature, generator)
+        """The base's own loss (flow matching or noise prediction) on a batch of :mod:`rapac_rl.data.samples`.
+
+        The batch is already normalized.
+        """
+        condition = self.pending_condition(batch.get(("pending", "actions")), batch.get(("pending", "mask")))
+        return self.policy.loss(batch.get("observation"), batch.get(("target", "actions")), condition, generator)
 
     def trainable_parameters(self) -> list[nn.Parameter]:
         """The pathway's parameters: LoRA factors and the encoder."""

@@ -1,0 +1,57 @@
+"""Training demonstrations from either on-disk format, with the task they were recorded on.
+
+- a folder of :mod:`rapac_rl.data.demos` (``python -m rapac_rl.demos``; Kinetix);
+- an HDF5 file in robomimic's layout (:mod:`rapac_rl.data.robomimic_hdf5`:
+  ``python -m rapac_rl.envs.robomimic.record`` or robomimic's own low-dim datasets).
+
+Both give flat steps ``[T]`` with ``observation``, ``action`` and ``episode`` (episodes
+contiguous), what :func:`rapac_rl.data.samples.sample_buffer` reads.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from tensordict import TensorDict
+
+HDF5_SUFFIXES = (".hdf5", ".h5")
+
+
+def robomimic_task(env_name: str) -> str | None:
+    """``"robomimic/<task>"`` for a robosuite env name (``"PickPlaceCan"`` -> ``"robomimic/can"``), or None."""
+    from rapac_rl.envs.robomimic.tasks import TASK_SPECS
+
+    return next((f"robomimic/{task}" for task, spec in TASK_SPECS.items() if spec.env_name == env_name), None)
+
+
+def load_task_demos(path: str | Path, filter_key: str | None = None) -> tuple[TensorDict, str | None]:
+    """The demonstration steps at ``path`` and the task they hold (None where the file does not say).
+
+    Args:
+        path: a demonstrations folder or a robomimic-layout HDF5 file.
+        filter_key: HDF5 only: read the demos of ``mask/<filter_key>`` (e.g. ``"train"``).
+
+    Examples:
+        >>> import tempfile, numpy as np
+        >>> from rapac_rl.envs.robomimic.writer import DemoWriter
+        >>> path = tempfile.mkdtemp() + "/can.hdf5"
+        >>> obs = {"object": np.zeros((3, 14)), "robot0_eef_pos": np.zeros((3, 3)),
+        ...        "robot0_eef_quat": np.zeros((3, 4)), "robot0_gripper_qpos": np.zeros((3, 2))}
+        >>> with DemoWriter(path, env_args={"env_name": "PickPlaceCan"}) as w:
+        ...     _ = w.add(dict(obs=obs, next_obs=obs, actions=np.zeros((3, 7)),
+        ...                    rewards=np.zeros(3), states=np.zeros((3, 71))), model_file="")
+        >>> steps, task = load_task_demos(path)
+        >>> steps["observation"].shape, task
+        (torch.Size([3, 23]), 'robomimic/can')
+    """
+    path = Path(path)
+    if path.suffix in HDF5_SUFFIXES:
+        from rapac_rl.data.robomimic_hdf5 import env_args, load_robomimic_hdf5
+
+        return load_robomimic_hdf5(path, filter_key=filter_key), robomimic_task(env_args(path).get("env_name", ""))
+    if filter_key is not None:
+        raise ValueError(f"filter_key applies to robomimic HDF5 files, not to the folder {path}")
+    from rapac_rl.data.demos import load_demos
+
+    demos, metadata = load_demos(path)
+    return demos, metadata.get("env")

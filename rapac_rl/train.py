@@ -1,14 +1,21 @@
-"""Train a delay-free flow base policy, RAPAC's compensation pathway, or A2C2's correction head.
+"""Train a delay-free base policy, RAPAC's compensation pathway, or A2C2's correction head.
 
     python -m rapac_rl.train base  --task kinetix/cartpole_thrust --demos DEMOS --out runs/base
     python -m rapac_rl.train rapac --task kinetix/cartpole_thrust --demos DEMOS --base runs/base/final.pt \\
         --variant full --out runs/rapac
     python -m rapac_rl.train a2c2  --task kinetix/cartpole_thrust --demos DEMOS --base runs/base/final.pt --out runs/a2c2
+    python -m rapac_rl.train base  --task robomimic/can --demos demos/can.hdf5 --out runs/can/base
+
+The base is a flow MLP-Mixer on Kinetix (H = 8, d_max = 4) and a diffusion transformer on
+RoboMimic (H = 16, d_max = 7, two observation frames, EMA weights); ``--policy``,
+``--horizon``, ``--max-delay`` and ``--ema`` override the task's defaults. ``--demos`` is a
+demonstrations folder (``python -m rapac_rl.demos``) or a robomimic-layout HDF5 file.
 
 Each run writes ``OUT/latest.pt`` every ``--save-every`` steps and ``OUT/final.pt`` at the
-end (both :mod:`rapac_rl.policies.checkpoint` files, with the optimizer and RNG states),
-and logs the loss with a torchrl logger (CSV under ``OUT/<kind>/`` by default). Run the same
-command again to resume from ``OUT/latest.pt``; a larger ``--steps`` trains further.
+end (both :mod:`rapac_rl.policies.checkpoint` files, with the optimizer and RNG states; with
+EMA the checkpoint's weights are the averages), and logs the loss with a torchrl logger
+(CSV under ``OUT/<kind>/`` by default). Run the same command again to resume from
+``OUT/latest.pt``; a larger ``--steps`` trains further.
 """
 
 from __future__ import annotations
@@ -19,6 +26,17 @@ from pathlib import Path
 
 KINDS = ("base", "rapac", "a2c2")
 
+#: Per task family: the base policy, chunk length H, d_max and whether the weights are averaged (EMA).
+TASK_DEFAULTS = {
+    "kinetix": {"policy": "flow", "horizon": 8, "max_delay": 4, "ema": False},
+    "robomimic": {"policy": "dit", "horizon": 16, "max_delay": 7, "ema": True},
+}
+
+
+def task_defaults(task: str) -> dict:
+    """The defaults of ``task``'s family (Kinetix's for families without their own)."""
+    return TASK_DEFAULTS.get(task.partition("/")[0], TASK_DEFAULTS["kinetix"])
+
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
@@ -26,15 +44,22 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__.split("\n", 2)[2])
     parser.add_argument("kind", choices=KINDS, help="what to train")
     parser.add_argument("--task", required=True, help="env name, e.g. kinetix/cartpole_thrust")
-    parser.add_argument("--demos", required=True, help="demonstration folder (python -m rapac_rl.demos)")
+    parser.add_argument("--demos", required=True,
+                        help="demonstration folder (python -m rapac_rl.demos) or robomimic-layout HDF5 file")
+    parser.add_argument("--filter-key", help="HDF5 demos: train on mask/<key> only (e.g. train); default: all demos")
     parser.add_argument("--out", required=True, help="output folder (checkpoints, logs)")
     parser.add_argument("--base", help="base checkpoint (rapac, a2c2)")
     parser.add_argument("--variant", default="full", choices=("lora", "target", "full"),
                         help="rapac: the Table I variant (default: full)")
+    parser.add_argument("--policy", choices=("flow", "dit"),
+                        help="base: flow MLP-Mixer or diffusion transformer (default: flow on Kinetix, dit on RoboMimic)")
     parser.add_argument("--size", default="cpu", choices=("cpu", "paper"),
-                        help="base: model size; 'paper' is RTC's 4 x 256 mixer, about 3M parameters")
-    parser.add_argument("--horizon", type=int, default=8, help="base: chunk length H (default: 8)")
-    parser.add_argument("--max-delay", type=int, default=4, help="rapac: d_max (default: 4)")
+                        help="base: model size; 'paper' is RTC's 4 x 256 mixer (about 3M parameters) or Diffusion "
+                        "Policy's 8 x 256 transformer with 100 DDPM steps (cpu: 4 x 128, 10 DDIM steps)")
+    parser.add_argument("--horizon", type=int, help="base: chunk length H (default: 8 on Kinetix, 16 on RoboMimic)")
+    parser.add_argument("--max-delay", type=int, help="rapac: d_max (default: 4 on Kinetix, 7 on RoboMimic)")
+    parser.add_argument("--ema", action=argparse.BooleanOptionalAction,
+                        help="keep an EMA of the trained weights and save it (default: on for RoboMimic)")
     parser.add_argument("--steps", type=int, default=10_000, help="optimizer steps in all (default: 10000)")
     parser.add_argument("--batch-size", type=int, default=256, help="default: 256")
     parser.add_argument("--lr", type=float, default=3e-4, help="AdamW learning rate (default: 3e-4)")
@@ -51,6 +76,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    for name, value in task_defaults(args.task).items():
+        if getattr(args, name) is None:
+            setattr(args, name, value)
     if args.kind != "base" and args.base is None:
         print(f"error: {args.kind} training needs --base (a base checkpoint)", file=sys.stderr)
         return 2
@@ -68,13 +96,20 @@ class Job:
 
 def base_job(args, demos, generator) -> Job:
     from rapac_rl.data.samples import sample_buffer
-    from rapac_rl.policies import FlowMixerConfig, FlowPolicy
+    from rapac_rl.policies import DiffusionPolicy, FlowMixerConfig, FlowPolicy
 
-    config = FlowMixerConfig.named(args.size, obs_dim=demos["observation"].shape[-1],
-                                   action_dim=demos["action"].shape[-1], horizon=args.horizon)
-    policy = FlowPolicy(config).fit_normalizers(demos["observation"], demos["action"])
-    buffer = sample_buffer(demos, config.horizon, 0, args.batch_size, policy.obs_norm, policy.action_norm, generator)
-    print(f"base: flow mixer '{args.size}', {sum(p.numel() for p in policy.parameters()):,} parameters")
+    dims = {"obs_dim": demos["observation"].shape[-1], "action_dim": demos["action"].shape[-1],
+            "horizon": args.horizon}
+    if args.policy == "dit":
+        policy = DiffusionPolicy.named(args.size, **dims)
+        s = policy.schedule
+        name = f"diffusion transformer '{args.size}' ({s.sampler.upper()}, {s.inference_steps} steps)"
+    else:
+        policy, name = FlowPolicy(FlowMixerConfig.named(args.size, **dims)), f"flow mixer '{args.size}'"
+    policy.fit_normalizers(demos["observation"], demos["action"])
+    buffer = sample_buffer(demos, policy.config.horizon, 0, args.batch_size, policy.obs_norm, policy.action_norm,
+                           generator, obs_horizon=policy.obs_horizon)
+    print(f"base: {name}, {sum(p.numel() for p in policy.parameters()):,} parameters")
     return Job(policy, list(policy.parameters()), buffer,
                lambda batch: policy.loss(batch["observation"], batch["target", "actions"], generator=generator),
                policy.spec(), policy.state_dict)
@@ -91,7 +126,7 @@ def rapac_job(args, demos, generator) -> Job:
           f"(LoRA {report['lora']:,} + encoder {report['encoder']:,}) = {report['trainable_share']:.2%} "
           f"of the frozen base's {report['base']:,} (LoRA alone {report['lora_share']:.2%})")
     buffer = sample_buffer(demos, policy.config.horizon, actor.config.train_max_delay, args.batch_size,
-                           policy.obs_norm, policy.action_norm, generator)
+                           policy.obs_norm, policy.action_norm, generator, obs_horizon=policy.obs_horizon)
     return Job(actor, actor.trainable_parameters(), buffer, lambda batch: actor.loss(batch, generator),
                actor.config.to_dict(), actor.pathway_state_dict, base=args.base)
 
@@ -116,22 +151,26 @@ def a2c2_job(args, demos, generator) -> Job:
 
 def run(args) -> None:
     """Trains (or resumes) the job ``args`` describes."""
+    import contextlib
+
     import torch
     from torchrl.record.loggers import get_logger
     from tqdm.auto import tqdm
 
-    from rapac_rl.data.demos import load_demos
+    from rapac_rl.data.task_demos import load_task_demos
     from rapac_rl.policies.checkpoint import read_checkpoint, save_checkpoint
+    from rapac_rl.policies.ema import EMA
 
     torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)
     generator = torch.Generator().manual_seed(args.seed)
-    demos, metadata = load_demos(args.demos)
-    if metadata.get("env", args.task) != args.task:
-        raise SystemExit(f"error: --demos {args.demos} holds demonstrations of {metadata['env']!r}, "
+    demos, demos_task = load_task_demos(args.demos, args.filter_key)
+    if (demos_task or args.task) != args.task:
+        raise SystemExit(f"error: --demos {args.demos} holds demonstrations of {demos_task!r}, "
                          f"not of --task {args.task!r}")
     job = {"base": base_job, "rapac": rapac_job, "a2c2": a2c2_job}[args.kind](args, demos, generator)
     optimizer = torch.optim.AdamW(job.params, lr=args.lr, weight_decay=args.weight_decay)
+    ema = EMA(job.params) if args.ema else None
     out = Path(args.out)
     latest, start = out / "latest.pt", 0
     if latest.exists():
@@ -140,6 +179,11 @@ def run(args) -> None:
             raise SystemExit(f"error: {latest} was trained with {saved['spec']}, not {job.spec}; "
                              "use another --out to start afresh")
         load_state(job, saved["state"])
+        if ema is not None:  # the checkpoint's weights are the averages; the trained ones are kept beside them
+            ema.load_state_dict(saved["train"]["ema"])
+            with torch.no_grad():
+                for param, trained in zip(job.params, saved["train"]["trained"], strict=True):
+                    param.copy_(trained)
         optimizer.load_state_dict(saved["train"]["optimizer"])
         generator.set_state(saved["train"]["generator"])
         torch.set_rng_state(saved["train"]["torch_rng"])
@@ -149,8 +193,11 @@ def run(args) -> None:
     def save(path: Path, step: int) -> None:
         train = {"step": step, "optimizer": optimizer.state_dict(), "generator": generator.get_state(),
                  "torch_rng": torch.get_rng_state(), "args": vars(args)}
-        save_checkpoint(path, kind=args.kind, task=args.task, spec=job.spec, state=job.state(),
-                        base=job.base, train=train)
+        if ema is not None:
+            train.update(ema=ema.state_dict(), trained=[p.detach().clone() for p in job.params])
+        with ema.applied() if ema is not None else contextlib.nullcontext():
+            save_checkpoint(path, kind=args.kind, task=args.task, spec=job.spec, state=job.state(),
+                            base=job.base, train=train)
 
     logger = get_logger(args.logger, logger_name=str(out), experiment_name=args.kind)
     logger.log_hparams({k: v for k, v in vars(args).items() if v is not None})
@@ -162,6 +209,8 @@ def run(args) -> None:
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         optimizer.step()
+        if ema is not None:
+            ema.update()
         done = step + 1
         if done % args.log_every == 0 or done == args.steps:
             logger.log_scalar("loss", loss.item(), step=done)

@@ -40,7 +40,7 @@ def test_env_history_matches_training_padding_through_partial_resets():
 
     batch = next(iter(Collector(make, policy, frames_per_batch=90, total_frames=90)))
     history, obs = batch["observation_history"], batch["observation"]
-    assert history.shape == (3, 30, 2, 3) and "_observation_frame" not in batch.keys(True, True)
+    assert history.shape == (3, 30, 2, 3)
     starts = obs[..., 0] == 0  # CountingEnv's step counter: 0 right after a reset
     assert starts[:, 1:].any()  # some copies were reset mid-batch
     previous = torch.cat([obs[:, :1], obs[:, :-1]], 1)

@@ -67,8 +67,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="seeds, e.g. 0,1,2: the training seed of learned methods' checkpoints, and the "
                         "rollout seed (default: 0)")
     parser.add_argument("--episodes", type=int, default=100, help="episodes per cell (default: %(default)s)")
-    parser.add_argument("--horizon", type=int, default=8, help="chunk length H (default: %(default)s)")
-    parser.add_argument("--execute", type=int, default=4, help="steps between requests K (default: %(default)s)")
+    parser.add_argument("--horizon", type=int, default=None, help="chunk length H (default: 16 on RoboMimic, else 8)")
+    parser.add_argument("--execute", type=int, default=None,
+                        help="steps between requests K (default: 8 on RoboMimic, else 4)")
     parser.add_argument("--action-noise", type=float, default=None,
                         help="std of noise on executed actions (default: the task's, 0.3 on Pendulum, 0.1 on Kinetix as in RTC)")
     parser.add_argument("--num-envs", type=int, default=25, help="env copies per worker (default: %(default)s)")
@@ -88,6 +89,13 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.episodes < 1:
         raise SystemExit(f"--episodes must be >= 1, got {args.episodes}")
+    from rapac_rl.methods import default_chunking
+
+    chunking = {default_chunking(t) for t in args.task}
+    if len(chunking) > 1 and (args.horizon is None or args.execute is None):
+        raise SystemExit(f"--task mixes tasks with different chunk defaults {sorted(chunking)}; pass --horizon and --execute")
+    args.horizon = args.horizon or default_chunking(args.task[0])[0]
+    args.execute = args.execute or default_chunking(args.task[0])[1]
     if max(args.delays) > args.execute or min(args.delays) < 0:
         raise SystemExit(f"--delays must lie in 0..execute={args.execute}, got {args.delays}")
 

@@ -102,7 +102,7 @@ def _learned(trained: str, rtc_mask: str | None = None) -> Callable[[MethodConte
     return build
 
 
-def _env_side(actor) -> Callable[[], Transform] | None:
+def _env_side(actor: TensorDictModuleBase) -> Callable[[], Transform] | None:
     """What the actor needs before the executor: its observation history and A2C2's correction."""
     frames = actor.policy.obs_horizon
     if frames == 1:
@@ -137,6 +137,11 @@ LEARNED_ABLATION = [
     ("+ response-aligned target", "rapac-target"),
     ("+ pending-action sequence", "rapac"),
 ]
+
+
+def default_chunking(task: str) -> tuple[int, int]:
+    """The chunk length H and the steps between requests K a task is evaluated with unless told otherwise."""
+    return (16, 8) if task.startswith("robomimic/") else (8, 4)
 
 
 def default_action_noise(task: str) -> float:

@@ -24,7 +24,7 @@ def synthetic_demo(rng: np.random.Generator, length: int) -> dict:
     actions = np.stack([np.cos(phase[1:] + 0.5 * i) for i in range(ACTION_DIM)], -1)
     rewards = np.zeros(length)
     rewards[-1] = 1
-    return dict(obs=obs, next_obs=nxt, actions=actions, rewards=rewards, states=np.zeros((length, 71)))
+    return {"obs": obs, "next_obs": nxt, "actions": actions, "rewards": rewards, "states": np.zeros((length, 71))}
 
 
 def write_tiny_hdf5(path, demos: int = 4, seed: int = 0, env_args: dict | None = None) -> str:

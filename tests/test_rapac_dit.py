@@ -67,7 +67,7 @@ def test_invalid_pending_slots_do_not_change_the_chunk(tmp_path):
         other = td.clone()
         other["pending", "actions"][~other["pending", "mask"]] = 5.0
         assert torch.equal(chunk(actor, other), chunk(actor, td))
-    tokens, mask = actor.encoder(torch.randn(2, D_MAX, ACTION_DIM), torch.arange(D_MAX).expand(2, -1) < 2)
+    tokens, _ = actor.encoder(torch.randn(2, D_MAX, ACTION_DIM), torch.arange(D_MAX).expand(2, -1) < 2)
     assert tokens.shape == (2, D_MAX, 32) and torch.all(tokens[:, 2:] == 0) and torch.all(tokens[:, :2] != 0)
 
 

@@ -15,7 +15,7 @@ from rapac_rl.policies.pending_tokens import PendingTokenConfig, PendingTokenEnc
 from rapac_rl.policies.rapac import VARIANTS, RAPACActor, RAPACConfig
 
 __all__ = [
-    "ChunkActor", "CheckpointError", "DIT_SIZES", "DiTConfig", "DiffusionActor", "DiffusionPolicy",
+    "CheckpointError", "ChunkActor", "DIT_SIZES", "DiTConfig", "DiffusionActor", "DiffusionPolicy",
     "DiffusionTransformer", "EMA", "FlowActor", "FlowMixer", "FlowMixerConfig", "FlowPolicy", "GeneratorActor",
     "HISTORY_KEY", "LoRAConfig", "MIXER_SIZES", "NoiseSchedule", "Normalizer", "PendingEncoder",
     "PendingEncoderConfig", "PendingTokenConfig", "PendingTokenEncoder", "RAPACActor", "RAPACConfig", "VARIANTS",

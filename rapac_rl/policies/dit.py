@@ -74,7 +74,9 @@ def step_embedding(k: torch.Tensor, dim: int) -> torch.Tensor:
 def _attention(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, heads: int, mask: torch.Tensor | None,
                dropout: float) -> torch.Tensor:
     """Multi-head scaled dot-product attention on ``[B, L, E]`` tensors; ``mask`` True = attend (None: all)."""
-    split = lambda x: x.unflatten(-1, (heads, -1)).transpose(1, 2)  # noqa: E731  [B, heads, L, E/heads]
+    def split(x: torch.Tensor) -> torch.Tensor:  # [B, L, E] -> [B, heads, L, E / heads]
+        return x.unflatten(-1, (heads, -1)).transpose(1, 2)
+
     out = F.scaled_dot_product_attention(split(q), split(k), split(v), attn_mask=mask, dropout_p=dropout)
     return out.transpose(1, 2).flatten(-2)
 

@@ -108,6 +108,10 @@ class RAPACActor(GeneratorActor):
         ...     off = actor(td.clone())["action_chunk"]
         >>> actor.alignment, on.shape
         ('response', torch.Size([2, 8, 2]))
+        >>> from rapac_rl.policies import DiffusionPolicy, DiTConfig
+        >>> dit = DiffusionPolicy(DiTConfig(obs_dim=3, action_dim=2, n_layer=1, n_emb=32))
+        >>> RAPACActor(dit, RAPACConfig(max_delay=7)).in_keys
+        ['observation_history', ('pending', 'actions'), ('pending', 'mask')]
     """
 
     def __init__(

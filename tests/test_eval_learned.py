@@ -100,3 +100,22 @@ def test_missing_checkpoint_names_the_file(tmp_path):
     with pytest.raises(FileNotFoundError, match=r"seed7/rapac/final.pt is missing"):
         evaluate(["--task", TASK, "--methods", "rapac", "--delays", "0", "--seeds", "7", "--episodes", "1",
                   "--checkpoints", str(tmp_path), "--out", str(tmp_path / "out")])
+
+
+def test_exported_checkpoints_drop_training_state_and_still_evaluate(checkpoints, tmp_path, capsys):
+    from rapac_rl.export import main as export
+    from rapac_rl.policies import load_actor
+    from rapac_rl.policies.checkpoint import read_checkpoint
+
+    assert export(["--task", TASK, "--source", str(checkpoints), "--dest", str(tmp_path / "shipped")]) == 0
+    seed_dir = tmp_path / "shipped" / TASK.replace("/", "_") / "seed0"
+    assert sorted(p.name for p in seed_dir.iterdir()) == ["a2c2", "base", "rapac", "rapac-lora", "rapac-target"]
+    for trained in ("base", "rapac"):
+        data = read_checkpoint(seed_dir / trained / "final.pt")
+        assert "train" not in data and "train" in read_checkpoint(checkpoints / TASK.replace("/", "_") / "seed0" / trained / "final.pt")
+    rapac = load_actor(seed_dir / "rapac" / "final.pt", task=TASK)
+    assert rapac.checkpoint == str(seed_dir / "rapac" / "final.pt")
+    assert evaluate(["--task", TASK, "--methods", "rapac", "--delays", "2", "--episodes", "2", "--num-envs", "2",
+                     "--checkpoints", str(tmp_path / "shipped"), "--out", str(tmp_path / "eval")]) == 0
+    with pytest.raises(SystemExit, match="no final.pt"):
+        export(["--task", TASK, "--seeds", "5", "--source", str(checkpoints), "--dest", str(tmp_path / "x")])

@@ -178,6 +178,9 @@ def run(args) -> None:
         if saved["spec"] != job.spec:
             raise SystemExit(f"error: {latest} was trained with {saved['spec']}, not {job.spec}; "
                              "use another --out to start afresh")
+        if ("ema" in saved["train"]) != (ema is not None):
+            raise SystemExit(f"error: {latest} was trained {'with' if 'ema' in saved['train'] else 'without'} --ema; "
+                             "resume it the same way or use another --out")
         load_state(job, saved["state"])
         if ema is not None:  # the checkpoint's weights are the averages; the trained ones are kept beside them
             ema.load_state_dict(saved["train"]["ema"])

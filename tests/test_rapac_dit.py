@@ -71,6 +71,19 @@ def test_invalid_pending_slots_do_not_change_the_chunk(tmp_path):
     assert tokens.shape == (2, D_MAX, 32) and torch.all(tokens[:, 2:] == 0) and torch.all(tokens[:, :2] != 0)
 
 
+def test_an_executor_with_more_slots_than_d_max_gives_the_same_chunk(tmp_path):
+    actor, _ = trained_dit_rapac(tmp_path)
+    td = request_td(d=7)
+    wider = td.clone()  # DelayedActionChunk(16, 8) offers K = 8 slots; the pathway has d_max = 7
+    wider["pending"] = {"actions": torch.cat([td["pending", "actions"], torch.zeros(4, 1, ACTION_DIM)], 1),
+                        "mask": torch.cat([td["pending", "mask"], torch.zeros(4, 1, dtype=torch.bool)], 1),
+                        "delay": td["pending", "delay"]}
+    assert torch.equal(chunk(actor, wider), chunk(actor, td))
+    wider["pending", "mask"][:, -1] = True
+    with pytest.raises(ValueError, match="more than max_delay=7 pending actions"):
+        chunk(actor, wider)
+
+
 def test_at_delay_zero_the_chunk_is_the_lora_adapted_base_without_tokens(tmp_path):
     actor, _ = trained_dit_rapac(tmp_path, sampler="ddim")
     td = request_td(d=0)

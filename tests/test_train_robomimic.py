@@ -44,7 +44,10 @@ def test_dit_base_with_ema_resumes_exactly_and_adapters_train_on_it(tmp_path, ca
     assert isinstance(load_actor(tmp_path / "a2c2" / "final.pt"), A2C2Actor)
 
 
-def test_demos_of_another_task_are_refused(tmp_path):
+def test_demos_of_another_task_and_a_changed_ema_are_refused(tmp_path):
     demos = write_tiny_hdf5(tmp_path / "can.hdf5")
     with pytest.raises(SystemExit, match="holds demonstrations of 'robomimic/can', not of --task 'robomimic/square'"):
         main(["base", *common(demos, tmp_path / "base", 2), "--task", "robomimic/square"])
+    assert main(["base", *common(demos, tmp_path / "base", 2)]) == 0
+    with pytest.raises(SystemExit, match="was trained with --ema"):
+        main(["base", *common(demos, tmp_path / "base", 4), "--no-ema"])

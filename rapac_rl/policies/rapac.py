@@ -178,17 +178,28 @@ class RAPACActor(GeneratorActor):
         return None if self.encoder is None else self.encoder(pending, mask)
 
     def normalize_pending(self, pending: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        """Env-unit pending actions -> normalized, with the empty slots at exactly 0."""
+        """Env-unit pending actions and their mask -> normalized actions (empty slots at exactly 0) and mask.
+
+        An executor may offer more slots than the pathway's ``max_delay`` (its default
+        d_max is K: 8 on RoboMimic, against the pathway's 7); the extra slots must be
+        empty and are dropped.
+        """
+        slots = self.config.max_delay
+        if mask.shape[-1] > slots:
+            if mask[..., slots:].any():
+                raise ValueError(f"a request has more than max_delay={slots} pending actions, the most this "
+                                 "RAPAC pathway was trained for")
+            pending, mask = pending[..., :slots, :], mask[..., :slots]
         normalized = self.policy.action_norm.normalize(pending)
-        return torch.where(mask.unsqueeze(-1), normalized, torch.zeros_like(normalized))
+        return torch.where(mask.unsqueeze(-1), normalized, torch.zeros_like(normalized)), mask
 
     def generate(self, obs: torch.Tensor, noise: torch.Tensor, tensordict: TensorDictBase) -> torch.Tensor:
         if not self._enabled:
             return self.policy.sample(obs, noise, generator=self.generator)
         condition = None
         if self.encoder is not None:
-            mask = tensordict.get(self.pending_keys[1])
-            condition = self.pending_condition(self.normalize_pending(tensordict.get(self.pending_keys[0]), mask), mask)
+            pending, mask = self.normalize_pending(tensordict.get(self.pending_keys[0]), tensordict.get(self.pending_keys[1]))
+            condition = self.pending_condition(pending, mask)
         return self.policy.sample(obs, noise, condition, generator=self.generator)
 
     def loss(self, batch: TensorDictBase, generator: torch.Generator | None = None) -> torch.Tensor:

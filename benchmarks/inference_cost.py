@@ -23,7 +23,13 @@ encoder's output) get small random weights so that no path is the zero function;
 does not change what is computed, only the values. Before timing, the RAPAC variants
 are checked against each other (same chunk up to float rounding).
 
-Run: python benchmarks/inference_cost.py [--sizes cpu,paper --batches 1,64 --repeats 20]
+Then the same for the diffusion transformer of each named size (--dit-sizes) on a
+RoboMimic Can-sized problem (two observations of 23, action 7, H = 16, d_max = 7, K = 8;
+"cpu": 4 x 128 with 10 DDIM steps, "paper": 8 x 256 with 100 DDPM steps): base, its
+second copy, RAPAC unmerged and merged, and RTC (soft), at --dit-batches.
+
+Run: python benchmarks/inference_cost.py [--sizes cpu,paper --batches 1,64 --repeats 20
+                                          --dit-sizes cpu,paper --dit-batches 1,50 --dit-repeats 5]
 """
 
 from __future__ import annotations
@@ -32,15 +38,33 @@ import argparse
 import copy
 import math
 import time
+from dataclasses import dataclass
 
 import torch
 from tensordict import TensorDict
 
 from rapac_rl.baselines import A2C2Actor, A2C2Config, A2C2Head, RTCActor, RTCConfig
-from rapac_rl.policies import FlowActor, FlowMixerConfig, FlowPolicy, RAPACActor, RAPACConfig
+from rapac_rl.policies import (
+    DiffusionActor, DiffusionPolicy, FlowActor, FlowMixerConfig, FlowPolicy, RAPACActor, RAPACConfig,
+)
 from rapac_rl.policies.lora import LoRALinear, lora_layers
 
-OBS, ACTION, HORIZON, MAX_DELAY, EXECUTE = 108, 6, 8, 4, 4
+
+@dataclass(frozen=True)
+class Problem:
+    """The shapes of a request: where the observation is read and its shape, A, H, d_max, K."""
+
+    obs_key: str
+    obs_shape: tuple[int, ...]
+    action: int
+    horizon: int
+    max_delay: int
+    execute: int
+
+
+KINETIX = Problem("observation", (108,), 6, 8, 4, 4)
+CAN = Problem("observation_history", (2, 23), 7, 16, 7, 8)
+OBS, ACTION, HORIZON, MAX_DELAY, EXECUTE = KINETIX.obs_shape[0], KINETIX.action, KINETIX.horizon, KINETIX.max_delay, KINETIX.execute
 
 
 def randomize_zero_inits(module: torch.nn.Module, generator: torch.Generator) -> None:
@@ -80,16 +104,17 @@ def peft_copy(actor: RAPACActor, base: FlowPolicy) -> RAPACActor:
     return out
 
 
-def request(batch: int, generator: torch.Generator) -> TensorDict:
+def request(batch: int, generator: torch.Generator, problem: Problem = KINETIX) -> TensorDict:
     """A request batch with every entry any of the actors reads (delay 2, two pending actions)."""
-    g = {"generator": generator}
-    mask = torch.arange(MAX_DELAY).expand(batch, MAX_DELAY) < 2
-    return TensorDict(
-        observation=torch.randn(batch, OBS, **g), noise=torch.randn(batch, HORIZON, ACTION, **g),
-        pending={"actions": torch.rand(batch, MAX_DELAY, ACTION, **g) * mask.unsqueeze(-1), "mask": mask,
-                 "delay": torch.full((batch, 1), 2)},
-        queue={"actions": torch.rand(batch, HORIZON, ACTION, **g), "mask": torch.ones(batch, HORIZON, dtype=torch.bool)},
-        batch_size=[batch])
+    g, p = {"generator": generator}, problem
+    mask = torch.arange(p.max_delay).expand(batch, p.max_delay) < 2
+    return TensorDict({
+        p.obs_key: torch.randn(batch, *p.obs_shape, **g), "noise": torch.randn(batch, p.horizon, p.action, **g),
+        "pending": {"actions": torch.rand(batch, p.max_delay, p.action, **g) * mask.unsqueeze(-1), "mask": mask,
+                    "delay": torch.full((batch, 1), 2)},
+        "queue": {"actions": torch.rand(batch, p.horizon, p.action, **g),
+                  "mask": torch.ones(batch, p.horizon, dtype=torch.bool)},
+    }, batch_size=[batch])
 
 
 def control_step(batch: int, generator: torch.Generator) -> TensorDict:
@@ -129,11 +154,39 @@ def build(size: str, generator: torch.Generator):
     return methods, a2c2, fix, rapac.parameter_report(), len(lora_layers(rapac.policy.net))
 
 
+def dit_build(size: str, generator: torch.Generator):
+    """The diffusion-transformer policies of one size (as :func:`build`, without A2C2)."""
+    torch.manual_seed(0)
+    policy = DiffusionPolicy.named(size, obs_dim=CAN.obs_shape[-1], action_dim=CAN.action, horizon=CAN.horizon)
+    randomize_zero_inits(policy, generator)
+    policy.eval().requires_grad_(False)
+    keys = {"noise_key": "noise"}
+    rapac = RAPACActor(copy.deepcopy(policy), RAPACConfig(max_delay=CAN.max_delay), **keys)
+    randomize_zero_inits(rapac, generator)
+    rapac.eval().requires_grad_(False)
+    methods = {
+        "base": DiffusionActor(copy.deepcopy(policy), **keys).eval(),
+        "base (2nd copy)": DiffusionActor(copy.deepcopy(policy), **keys).eval(),
+        "rapac (unmerged)": rapac,
+        "rapac merged": rapac.merged(),
+        "rtc (soft)": RTCActor(copy.deepcopy(policy), RTCConfig(execute=CAN.execute, mask="soft"), **keys).eval(),
+    }
+    return methods, rapac.parameter_report(), len(lora_layers(rapac.policy.net))
+
+
 def check(methods: dict, td: TensorDict) -> float:
-    """The largest difference between the RAPAC variants' chunks (they compute one function)."""
+    """The largest difference between the RAPAC variants' chunks (they compute one function).
+
+    Each chunk starts from the same global RNG state (DDPM draws its step noise from it).
+    """
+
+    def chunk(actor):
+        torch.manual_seed(0)
+        return actor(td.clone())["action_chunk"]
+
     with torch.no_grad():
-        ref = methods["rapac (unmerged)"](td.clone())["action_chunk"]
-        diffs = [(m(td.clone())["action_chunk"] - ref).abs().max().item()
+        ref = chunk(methods["rapac (unmerged)"])
+        diffs = [(chunk(m) - ref).abs().max().item()
                  for name, m in methods.items() if name.startswith("rapac ") and name != "rapac (unmerged)"]
     worst = max(diffs)
     if worst > 1e-4:
@@ -164,11 +217,38 @@ def time_all(calls: dict, repeats: int, min_time: float, clock=time.thread_time)
     return best, n
 
 
+def time_batches(label: str, methods: dict, make_request, batches: list[int], repeats: int, args, summary: list,
+                 extra=None) -> None:
+    """Times every method (and ``extra(td, batch)``'s calls) at each batch size; prints and collects the rows."""
+    for batch in batches:
+        td = make_request(batch)
+        worst = check(methods, td)
+        calls = {k: (lambda m=m, td=td: m(td)) for k, m in methods.items()}
+        if extra is not None:
+            calls.update(extra(td, batch))
+        best, n = time_all(calls, repeats, args.min_time, CLOCKS[args.clock])
+        print(f"  batch {batch} ({n} chunks per timing; RAPAC variants agree to {worst:.1e})")
+        print(f"    {'method':24s} {'ms/chunk':>9s} {'x base':>7s}")
+        for k, v in best.items():
+            print(f"    {k:24s} {v * 1e3:9.3f} {v / best['base']:7.2f}")
+            summary.append((label, batch, k, v * 1e3, v / best["base"]))
+
+
+def report_sizes(label: str, report: dict, n_layers: int) -> None:
+    print(f"\nsize {label}: base {report['base']:,} parameters; LoRA r16 on {n_layers} linears "
+          f"{report['lora']:,} ({report['lora_share']:.2%} of base); encoder {report['encoder']:,}; "
+          f"trainable {report['trainable']:,} ({report['trainable_share']:.2%})")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--sizes", default="cpu,paper", help="comma-separated named mixer sizes (cpu, paper)")
     parser.add_argument("--batches", default="1,64", help="comma-separated request batch sizes")
     parser.add_argument("--repeats", type=int, default=20, help="interleaved rounds; each method's best round counts")
+    parser.add_argument("--dit-sizes", default="cpu,paper",
+                        help="comma-separated named diffusion-transformer sizes (cpu, paper; empty: none)")
+    parser.add_argument("--dit-batches", default="1,50", help="request batch sizes of the diffusion transformer")
+    parser.add_argument("--dit-repeats", type=int, default=5, help="interleaved rounds for the diffusion transformer")
     parser.add_argument("--min-time", type=float, default=0.02,
                         help="seconds the base should take per timing; every method runs as many chunks")
     parser.add_argument("--threads", type=int, default=1, help="torch intra-op threads")
@@ -178,34 +258,39 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     generator = torch.Generator().manual_seed(0)
-    print(f"torch {torch.__version__}, {torch.get_num_threads()} thread(s), {args.clock} clock, best of {args.repeats} interleaved "
-          f"rounds; obs {OBS}, action {ACTION}, H {HORIZON}, d_max {MAX_DELAY}, K {EXECUTE}, 5 Euler steps")
+    print(f"torch {torch.__version__}, {torch.get_num_threads()} thread(s), {args.clock} clock")
     summary = []
-    for size in args.sizes.split(","):
+    if args.sizes:
+        print(f"\nflow mixer, best of {args.repeats} interleaved rounds; obs {OBS}, action {ACTION}, H {HORIZON}, "
+              f"d_max {MAX_DELAY}, K {EXECUTE}, 5 Euler steps")
+    for size in filter(None, args.sizes.split(",")):
         methods, a2c2, fix, report, n_layers = build(size, generator)
-        print(f"\nsize {size}: base {report['base']:,} parameters; LoRA r16 on {n_layers} linears "
-              f"{report['lora']:,} ({report['lora_share']:.2%} of base); encoder {report['encoder']:,}; "
-              f"trainable {report['trainable']:,} ({report['trainable_share']:.2%})")
-        for batch in (int(b) for b in args.batches.split(",")):
-            td, step = request(batch, generator), control_step(batch, generator)
-            worst = check(methods, td)
+        report_sizes(size, report, n_layers)
 
-            def a2c2_chunk(td=td, step=step):
+        def a2c2_calls(td, batch, a2c2=a2c2, fix=fix):
+            step = control_step(batch, generator)
+
+            def chunk_and_steps():
                 a2c2(td)
                 for _ in range(EXECUTE):
                     fix.inv(step)
 
-            calls = {k: (lambda m=m, td=td: m(td)) for k, m in methods.items()}
-            calls["a2c2 (chunk + K steps)"] = a2c2_chunk
-            calls["a2c2 step"] = lambda step=step: fix.inv(step)
-            best, n = time_all(calls, args.repeats, args.min_time, CLOCKS[args.clock])
-            print(f"  batch {batch} ({n} chunks per timing; RAPAC variants agree to {worst:.1e})")
-            print(f"    {'method':24s} {'ms/chunk':>9s} {'x base':>7s}")
-            for k, v in best.items():
-                print(f"    {k:24s} {v * 1e3:9.3f} {v / best['base']:7.2f}")
-                summary.append((size, batch, k, v * 1e3, v / best["base"]))
+            return {"a2c2 (chunk + K steps)": chunk_and_steps, "a2c2 step": lambda: fix.inv(step)}
+
+        time_batches(size, methods, lambda b: request(b, generator), [int(b) for b in args.batches.split(",")],
+                     args.repeats, args, summary, a2c2_calls)
+    for size in filter(None, args.dit_sizes.split(",")):
+        methods, report, n_layers = dit_build(size, generator)
+        sampler = methods["base"].policy.schedule
+        print(f"\ndiffusion transformer, best of {args.dit_repeats} interleaved rounds; obs 2 x {CAN.obs_shape[-1]}, action "
+              f"{CAN.action}, H {CAN.horizon}, d_max {CAN.max_delay}, K {CAN.execute}, "
+              f"{sampler.inference_steps} {sampler.sampler.upper()} steps")
+        report_sizes(f"dit-{size}", report, n_layers)
+        time_batches(f"dit-{size}", methods, lambda b: request(b, generator, CAN),
+                     [int(b) for b in args.dit_batches.split(",")], args.dit_repeats, args, summary)
     print("\nratio to base (ms per chunk in brackets)")
-    cols = sorted({(s, b) for s, b, *_ in summary}, key=lambda sb: (args.sizes.split(",").index(sb[0]), sb[1]))
+    labels = list(dict.fromkeys(s for s, *_ in summary))
+    cols = sorted({(s, b) for s, b, *_ in summary}, key=lambda sb: (labels.index(sb[0]), sb[1]))
     names = list(dict.fromkeys(k for _, _, k, *_ in summary))
     table = {(s, b, k): (ms, r) for s, b, k, ms, r in summary}
     print(f"{'method':24s}" + "".join(f" {f'{s}/{b}':>17s}" for s, b in cols))

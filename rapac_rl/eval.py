@@ -74,6 +74,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="std of noise on executed actions (default: the task's, 0.3 on Pendulum, 0.1 on Kinetix as in RTC)")
     parser.add_argument("--num-envs", type=int, default=25, help="env copies per worker (default: %(default)s)")
     parser.add_argument("--workers", type=int, default=1, help="collector processes; >1 uses MultiSyncCollector (default: %(default)s)")
+    parser.add_argument("--threads", type=int, default=1,
+                        help="torch CPU threads per process (default: %(default)s; more threads than free cores "
+                        "slows small policies down many times over)")
     parser.add_argument("--out", type=Path, default=None,
                         help="output folder (default: runs/eval/<task>, runs/eval/<family>_<n>tasks for several)")
     parser.add_argument("--checkpoints", type=Path, default=DEFAULT_CHECKPOINTS,
@@ -99,10 +102,13 @@ def main(argv: list[str] | None = None) -> int:
     if max(args.delays) > args.execute or min(args.delays) < 0:
         raise SystemExit(f"--delays must lie in 0..execute={args.execute}, got {args.delays}")
 
+    import torch
     from tqdm.auto import tqdm
 
     from rapac_rl.envs import make_env
     from torchrl.envs import Compose
+
+    torch.set_num_threads(args.threads)
 
     from rapac_rl.methods import MethodContext, ablation_rows, default_action_noise, default_methods, methods_for
     from rapac_rl.results import (

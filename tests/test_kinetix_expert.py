@@ -75,3 +75,20 @@ def test_markdown_table_reports_rate_error_and_count():
     table = markdown_table(results)
     assert "0.750 ± 0.217 (4)" in table
     assert standard_error([True] * 10) == 0.0
+
+
+def test_via_routes_the_distance_over_an_obstacle():
+    from rapac_rl.envs.kinetix import SceneBatch
+    from rapac_rl.experts.config import CostConfig, ExpertConfig
+    from rapac_rl.experts.cost import RolloutCost
+
+    plan = SceneBatch("chain_lander", num_envs=1).plan
+    cost = RolloutCost(plan, CostConfig(via=(3.0, 2.0)), horizon=4)
+    blue = 4.0 + 0.5j
+    green = np.array([1.0 + 1.0j, 3.5 + 1.0j])  # before the via point's x, past it
+    route = cost.route(green, blue)
+    np.testing.assert_allclose(route[0], abs(green[0] - (3 + 2j)) + abs((3 + 2j) - blue))
+    np.testing.assert_allclose(route[1], abs(green[1] - blue))
+    # off by default, and then absent from the recorded config (older records stay equal)
+    assert "via" not in ExpertConfig().to_dict()["cost"]
+    assert ExpertConfig(cost=CostConfig(via=(3.0, 2.0))).to_dict()["cost"]["via"] == [3.0, 2.0]

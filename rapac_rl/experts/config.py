@@ -53,6 +53,12 @@ class CostConfig:
             ``exp(-distance / goal_radius)`` (arrive slowly, e.g. on a landing pad).
         goal_radius: length scale (m) of the ``goal_speed`` weighting.
         terminal: times the distance at the last horizon step.
+        via: a world point (x, y) the green body must pass on its way, e.g. above a
+            wall: while green is still on the far side of ``via``'s x from blue, the
+            distance is measured along the detour green -> via -> blue (and the red
+            penalty uses it too). ``None`` (the default) measures the straight distance;
+            it is left out of :meth:`ExpertConfig.to_dict`, so the configs recorded
+            before this term existed stay equal.
     """
 
     distance: float = 1.0
@@ -62,6 +68,7 @@ class CostConfig:
     goal_speed: float = 0.0
     goal_radius: float = 0.5
     terminal: float = 0.0
+    via: tuple[float, float] | None = None
 
 
 @dataclass(frozen=True)
@@ -72,21 +79,35 @@ class ExpertConfig:
     cost: CostConfig = field(default_factory=CostConfig)
 
     def to_dict(self) -> dict:
-        """Plain JSON data (lists, not tuples), equal to itself after a JSON round trip."""
-        return json.loads(json.dumps(asdict(self)))
+        """Plain JSON data (lists, not tuples), equal to itself after a JSON round trip.
+
+        Optional cost terms that are off (``None``) are left out.
+        """
+        data = json.loads(json.dumps(asdict(self)))
+        data["cost"] = {k: v for k, v in data["cost"].items() if v is not None}
+        return data
 
 
 # per-level departures from the defaults; tuned on this machine (see docs/kinetix_experts.md)
 _HOVER = (0.0, 0.0, 0.0, 0.0, 0.5, 0.5)
 LEVEL_CONFIGS: dict[str, ExpertConfig] = {
-    "grasp_easy": ExpertConfig(PlannerConfig(initial_action=(0.0, 0.0, 0.0, -1.0, 0.0, 0.0))),
+    # both finger pairs closed on the block from the start (entry 0 = +1, entry 3 = -1),
+    # gentler samples; still about 0.7 (the arm's dynamics are chaotic, see the docs)
+    "grasp_easy": ExpertConfig(PlannerConfig(sigma=0.3, temperature=0.02,
+                                             initial_action=(1.0, 0.0, 0.0, -1.0, 0.0, 0.0))),
+    # a medium throw (entry 0 = 0.375) drops the ball on the table's left leg, seen to the
+    # end at horizon 64; still about 0.8 (temperature 0.02 and 0.1 scouted alike)
+    "catapult": ExpertConfig(PlannerConfig(horizon=64, sigma=0.25, temperature=0.02,
+                                           initial_action=(0.375, 0.0, 0.0, 0.0, 0.0, 0.0))),
     "cartpole_thrust": ExpertConfig(PlannerConfig(initial_action=_HOVER)),
     "hard_lunar_lander": ExpertConfig(PlannerConfig(initial_action=_HOVER),
                                       CostConfig(goal_speed=2.0)),
-    "chain_lander": ExpertConfig(PlannerConfig(horizon=64, initial_action=_HOVER),
-                                 CostConfig(goal_speed=2.0)),
+    # the ball is routed over the wall (top 1.47 m at x 3.16), not pinned against it
+    "chain_lander": ExpertConfig(PlannerConfig(sigma=0.3, initial_action=_HOVER),
+                                 CostConfig(goal_speed=2.0, via=(3.16, 2.0))),
     "h17_unicycle": ExpertConfig(cost=CostConfig(tilt=0.5)),
-    "trampoline": ExpertConfig(PlannerConfig(horizon=64)),  # the bounce is > 1 s away
+    # the goal is reached on the second bounce, over 2 s after the first one
+    "trampoline": ExpertConfig(PlannerConfig(horizon=96)),
 }
 
 

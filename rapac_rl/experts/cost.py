@@ -44,6 +44,7 @@ class RolloutCost:
         self._blue = dynamic.index(blue) if blue in dynamic else None
         offset = plan.shape_offset[blue]
         self._blue_fixed = complex(offset[0], offset[1])
+        self._via = None if weights.via is None else complex(*weights.via)
         self.total = np.zeros(0)
         self.ended = np.zeros(0, dtype=bool)
         self.succeeded = np.zeros(0, dtype=bool)
@@ -61,7 +62,8 @@ class RolloutCost:
         green = position[:, self._green]
         blue = self._blue_fixed if self._blue is None else position[:, self._blue]
         distance = np.abs(green - blue)
-        step = w.distance * distance
+        route = distance if self._via is None else self.route(green, blue)
+        step = w.distance * route
         if w.tilt:
             step = step + w.tilt * (1.0 - heading[:, self._green].real)
         if w.goal_speed:
@@ -73,11 +75,18 @@ class RolloutCost:
         red = live & (reward < 0)
         blue_hit = live & (reward > 0)
         remaining = self.horizon - 1 - t
-        step = np.where(red, w.red + w.distance * distance * remaining, step)
+        step = np.where(red, w.red + w.distance * route * remaining, step)
         step = np.where(blue_hit, -w.success, step)
         self.total += np.where(live, step, 0.0)
         self.succeeded |= blue_hit
         self.ended |= red | blue_hit
+
+    def route(self, green: np.ndarray, blue: np.ndarray | complex) -> np.ndarray:
+        """Green-blue distance [K] via ``weights.via`` for green not yet past its x."""
+        via = self._via
+        before = (via.real - green.real) * (np.real(blue) - via.real) > 0
+        detour = np.abs(green - via) + np.abs(via - blue)
+        return np.where(before, detour, np.abs(green - blue))
 
 
 __all__ = ["RolloutCost"]

@@ -53,7 +53,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="python -m rapac_rl.eval",
         description=__doc__.split("\n\n")[0] + "\n\nWith no arguments: Naive, RTC, A2C2 and RAPAC-DP "
-        f"on {DEFAULT_TASK} from the shipped checkpoints ({DEFAULT_CHECKPOINTS}/), d = 0..4, 100 episodes "
+        f"on {DEFAULT_TASK} from the shipped checkpoints ({DEFAULT_CHECKPOINTS}/), d = 0..4, 200 episodes "
         "per cell. gym/Pendulum-v1 compares a scripted planner (naive, pending-aware, response-blind).",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -66,7 +66,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--seeds", type=parse_int_list, default=[0],
                         help="seeds, e.g. 0,1,2: the training seed of learned methods' checkpoints, and the "
                         "rollout seed (default: 0)")
-    parser.add_argument("--episodes", type=int, default=100, help="episodes per cell (default: %(default)s)")
+    parser.add_argument("--episodes", type=int, default=200, help="episodes per cell (default: %(default)s)")
     parser.add_argument("--horizon", type=int, default=None, help="chunk length H (default: 16 on RoboMimic, else 8)")
     parser.add_argument("--execute", type=int, default=None,
                         help="steps between requests K (default: 8 on RoboMimic, else 4)")

@@ -1,0 +1,58 @@
+#!/usr/bin/env bash
+# One task end to end: expert demonstrations, the base policy, RAPAC-DP (and its Table I
+# variants), A2C2, then the delayed evaluation into results/<family>/.
+# Every step resumes where it stopped; rerun the same command after an interruption.
+set -euo pipefail
+
+usage() {
+    cat <<USAGE
+usage: scripts/pipeline.sh TASK [SEED ...]
+
+  TASK    kinetix/<level> (d = 0..4) or robomimic/<can|square|transport> (d = 0..7);
+          python -c "from rapac_rl.envs import list_envs; print(list_envs())" lists them
+  SEED    training seeds (default: 0)
+
+environment (defaults in brackets):
+  EPISODES [500 kinetix, 200 robomimic]  expert demonstrations  DEMOS [data/demos, data/robomimic]
+  BASE_STEPS [8000]   base optimizer steps             CKPTS [checkpoints]
+  STEPS [6000]        RAPAC and A2C2 optimizer steps   RESULTS [results/<family>]
+  SIZE [cpu]          base size: cpu or paper          EVAL_EPISODES [100 kinetix, 50 robomimic]
+  NUM_ENVS [25 kinetix, 5 robomimic]  env copies per evaluation worker
+  ABLATION [1]        also train and evaluate the Table I variants (rapac-lora, rapac-target)
+USAGE
+}
+[[ $# -ge 1 && $1 != -h && $1 != --help ]] || { usage; [[ $# -ge 1 ]]; exit $?; }
+task=$1; shift
+seeds=("${@:-0}")
+family=${task%%/*} name=${task#*/}
+ckpts=${CKPTS:-checkpoints}
+results=${RESULTS:-results/$family}
+steps=${STEPS:-6000}
+case $family in
+    kinetix)
+        demos=${DEMOS:-data/demos}/$name delays=0-4
+        python -m rapac_rl.demos "$task" --episodes "${EPISODES:-500}" --out "$demos"
+        eval_episodes=${EVAL_EPISODES:-100} num_envs=${NUM_ENVS:-25} ;;
+    robomimic)
+        demos=${DEMOS:-data/robomimic}/$name.hdf5 delays=0-7
+        python -m rapac_rl.envs.robomimic.record --task "$name" --episodes "${EPISODES:-200}" --out "$demos"
+        eval_episodes=${EVAL_EPISODES:-50} num_envs=${NUM_ENVS:-5} ;;
+    *) echo "error: unknown task family in TASK=$task (kinetix/<level> or robomimic/<task>)" >&2; exit 2 ;;
+esac
+for seed in "${seeds[@]}"; do
+    dir=$ckpts/${task//\//_}/seed$seed
+    train() { python -m rapac_rl.train "$@" --task "$task" --demos "$demos" --seed "$seed" --no-progress; }
+    train base --out "$dir/base" --size "${SIZE:-cpu}" --steps "${BASE_STEPS:-8000}"
+    train rapac --base "$dir/base/final.pt" --variant full --out "$dir/rapac" --steps "$steps"
+    train a2c2 --base "$dir/base/final.pt" --out "$dir/a2c2" --steps "$steps"
+    if [[ ${ABLATION:-1} == 1 ]]; then
+        train rapac --base "$dir/base/final.pt" --variant lora --out "$dir/rapac-lora" --steps "$steps"
+        train rapac --base "$dir/base/final.pt" --variant target --out "$dir/rapac-target" --steps "$steps"
+    fi
+done
+seed_list=$(IFS=,; echo "${seeds[*]}")
+evaluate() { python -m rapac_rl.eval --task "$task" --delays "$delays" --seeds "$seed_list" \
+    --episodes "$eval_episodes" --num-envs "$num_envs" --checkpoints "$ckpts" --out "$results" "$@"; }
+evaluate --methods naive,rtc,a2c2,rapac
+[[ ${ABLATION:-1} == 1 ]] && evaluate --ablation
+echo "done: $task seeds $seed_list -> $results/results.json"

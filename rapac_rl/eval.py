@@ -58,7 +58,7 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("--task", type=parse_tasks, default=[DEFAULT_TASK],
-                        help="environment name(s), comma-separated; kinetix/all is the 12 levels (default: %s)" % DEFAULT_TASK)
+                        help=f"environment name(s), comma-separated; kinetix/all is the 12 levels (default: {DEFAULT_TASK})")
     parser.add_argument("--methods", default=None,
                         help="comma-separated methods (default: the task's main comparison: naive,rtc,a2c2,rapac; "
                         "naive,pending-aware,response-blind on gym/Pendulum-v1)")
@@ -97,35 +97,45 @@ def main(argv: list[str] | None = None) -> int:
     chunking = {default_chunking(t) for t in args.task}
     if len(chunking) > 1 and (args.horizon is None or args.execute is None):
         raise SystemExit(f"--task mixes tasks with different chunk defaults {sorted(chunking)}; pass --horizon and --execute")
-    args.horizon = args.horizon or default_chunking(args.task[0])[0]
-    args.execute = args.execute or default_chunking(args.task[0])[1]
+    horizon, execute = default_chunking(args.task[0])
+    args.horizon = horizon if args.horizon is None else args.horizon
+    args.execute = execute if args.execute is None else args.execute
     if max(args.delays) > args.execute or min(args.delays) < 0:
         raise SystemExit(f"--delays must lie in 0..execute={args.execute}, got {args.delays}")
 
     import torch
+    from torchrl.envs import Compose
     from tqdm.auto import tqdm
 
     from rapac_rl.envs import make_env
-    from torchrl.envs import Compose
-
-    torch.set_num_threads(args.threads)
-
-    from rapac_rl.methods import MethodContext, ablation_rows, default_action_noise, default_methods, methods_for
+    from rapac_rl.methods import (
+        MethodContext,
+        ablation_rows,
+        default_action_noise,
+        default_methods,
+        methods_for,
+    )
     from rapac_rl.results import (
-        ResultStore, format_ablation_table, format_table, plot_success_vs_delay, standard_error, summarize,
+        ResultStore,
+        format_ablation_table,
+        format_table,
+        plot_success_vs_delay,
+        summarize,
     )
     from rapac_rl.rollouts import collect_episodes, success_rate
     from rapac_rl.transforms import DelayedActionChunk
 
+    torch.set_num_threads(args.threads)
     tasks = args.task
-    families = {methods_for(t) is methods_for(tasks[0]) for t in tasks}
-    if families != {True}:
-        raise SystemExit(f"--task mixes tasks with different method sets: {tasks}")
     available = methods_for(tasks[0])
+    if any(methods_for(t) is not available for t in tasks):
+        raise SystemExit(f"--task mixes tasks with different method sets: {tasks}")
     if args.ablation:
         names = [m for _, m in ablation_rows(tasks[0])]
+    elif args.methods:
+        names = [m for m in args.methods.split(",") if m]
     else:
-        names = [m for m in (args.methods or ",".join(default_methods(tasks[0]))).split(",") if m]
+        names = default_methods(tasks[0])
     unknown = [m for m in names if m not in available]
     if unknown:
         raise SystemExit(f"unknown method(s) {unknown} for {tasks[0]}; available: {sorted(available)}")
@@ -154,7 +164,7 @@ def main(argv: list[str] | None = None) -> int:
         store.add(
             {
                 "task": task, "method": name, "delay": delay, "seed": seed,
-                "episodes": len(records), "success_rate": rate, "success_se": standard_error(rate, len(records)),
+                "episodes": len(records), "success_rate": rate, "success_se": se,
                 "mean_return": sum(r.episode_return for r in records) / len(records),
                 "starved_steps": sum(r.starved_steps for r in records),
                 "horizon": args.horizon, "execute": args.execute, "action_noise": noise,

@@ -12,7 +12,6 @@ and adapters still refuse any other base.
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from pathlib import Path
 
@@ -21,18 +20,11 @@ TRAINED = ("base", "rapac", "rapac-lora", "rapac-target", "a2c2")
 
 def export_checkpoint(source: str | Path, dest: str | Path) -> Path:
     """Writes ``source`` without its ``train`` entry to ``dest`` (atomically); returns ``dest``."""
-    import torch
-
-    from rapac_rl.policies.checkpoint import read_checkpoint
+    from rapac_rl.policies.checkpoint import read_checkpoint, write_checkpoint_data
 
     data = read_checkpoint(source)
     data.pop("train", None)
-    dest = Path(dest)
-    dest.parent.mkdir(parents=True, exist_ok=True)
-    tmp = dest.with_name(f".{dest.name}.tmp{os.getpid()}")
-    torch.save(data, tmp)
-    os.replace(tmp, dest)
-    return dest
+    return write_checkpoint_data(data, dest)
 
 
 def main(argv: list[str] | None = None) -> int:

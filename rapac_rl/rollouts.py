@@ -7,12 +7,13 @@ import pickle
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 
-import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from torchrl.collectors import Collector, MultiSyncCollector
 from torchrl.envs import EnvBase
 from tqdm.auto import tqdm
+
+from rapac_rl.results import standard_error
 
 
 @dataclass
@@ -187,6 +188,5 @@ def success_rate(records: list[EpisodeRecord]) -> tuple[float, float]:
         raise ValueError("no episodes to average")
     if any(r.success is None for r in records):
         raise ValueError("these episodes have no success entry: the env writes no ('next', 'success')")
-    values = torch.tensor([float(r.success) for r in records], dtype=torch.float64)
-    mean = float(values.mean())
-    return mean, math.sqrt(mean * (1 - mean) / values.numel())
+    rate = sum(bool(r.success) for r in records) / len(records)
+    return rate, standard_error(rate, len(records))

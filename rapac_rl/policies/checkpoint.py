@@ -92,6 +92,12 @@ def save_checkpoint(
                         "hash": read_checkpoint(base, kind="base")["hash"]}
     if train is not None:
         data["train"] = train
+    return write_checkpoint_data(data, path)
+
+
+def write_checkpoint_data(data: dict, path: str | Path) -> Path:
+    """Writes checkpoint ``data`` (as :func:`read_checkpoint` returns it) to ``path`` atomically."""
+    path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
     torch.save(data, tmp)

@@ -18,22 +18,11 @@ import argparse
 import numpy as np
 
 from rapac_rl.envs.kinetix import LEVELS, SceneBatch
+from rapac_rl.envs.kinetix.batch import pivot_gaps
 from rapac_rl.envs.kinetix import builder
 from rapac_rl.envs.kinetix.scene import load_scene
 
 PATTERNS = ("zero", "const0.3", "const1", "rand0.5", "rand1")
-
-
-def anchor_gaps(scene, poses: dict[str, np.ndarray]) -> np.ndarray:
-    """World distance between the anchors of every revolute joint of copy 0 [J]."""
-    pos, ang = poses["position"][0], poses["angle"][0]
-
-    def world(body: int, anchor) -> np.ndarray:
-        c, s = np.cos(ang[body]), np.sin(ang[body])
-        return pos[body] + np.array([c * anchor[0] - s * anchor[1], s * anchor[0] + c * anchor[1]])
-
-    return np.array([np.linalg.norm(world(j.a, j.anchor_a) - world(j.b, j.anchor_b))
-                     for j in scene.joints if not j.fixed])
 
 
 def max_gap(level: str, pattern: str, steps: int) -> float:
@@ -45,7 +34,7 @@ def max_gap(level: str, pattern: str, steps: int) -> float:
         elif pattern.startswith("rand") and t % 2 == 0:
             action[0, :4] = np.clip(rng.normal(0.0, float(pattern[4:]), 4), -1, 1)
         sim.step(action)
-        gaps = anchor_gaps(scene, sim.body_poses())
+        gaps = pivot_gaps(scene, sim.body_poses())[0]
         worst = max(worst, float(gaps.max()) if gaps.size else 0.0)
     return worst
 

@@ -4,8 +4,8 @@ For each level, with the same random action sequence (uniform in the action box,
 execution noise) and no resets in any loop (finished copies keep simulating):
 
 - ``floor``: a plain Python loop over the env's own pymunk spaces applying the actions as
-  a hand-written simulator would (the motor law through ``body.angular_velocity``,
-  thrusters through ``apply_impulse_at_local_point``) and calling ``space.step`` twice
+  a hand-written simulator would (the motor law through each ``SimpleMotor``'s rate and
+  torque limit, thrusters through ``apply_impulse_at_local_point``) and calling ``space.step`` twice
   per control step, every copy at each control step in turn; it reads nothing back and
   does not clip velocities.
 - ``env``: ``make_env("kinetix/<level>", num_envs=N).step(td)``, the whole torchrl step
@@ -41,31 +41,27 @@ def floor_loop(env, actions: np.ndarray) -> None:
     """
     plan = env.sim.plan
     copies = [(c.space, [(c.bodies[m.a] if m.a >= 0 else None,
-                          c.bodies[m.b] if m.b >= 0 else None, m) for m in plan.motors],
+                          c.bodies[m.b] if m.b >= 0 else None, motor, m)
+                         for motor, m in zip(c.motors, plan.motors)],
                [(c.bodies[t.body], t) for t in plan.thrusters]) for c in env.sim.copies]
     for step_actions in actions.tolist():
         for (space, motors, thrusters), act in zip(copies, step_actions):
             for _ in range(2):
-                spins = []
-                for body_a, body_b, m in motors:
+                for body_a, body_b, motor, m in motors:
                     a = act[m.binding]
-                    if not a:
-                        continue
                     w_a = body_a.angular_velocity if body_a else 0.0
                     w_b = body_b.angular_velocity if body_b else 0.0
-                    impulse = m.gain * math.tanh(MOTOR_DECAY * (w_b - w_a - m.target_speed * a))
-                    if m.limits:
+                    target = m.target_speed * a
+                    impulse = abs(m.gain * math.tanh(MOTOR_DECAY * (w_b - w_a - target))) if a else 0.0
+                    if impulse and m.limits:
                         rel = ((body_b.angle if body_b else 0.0)
                                - (body_a.angle if body_a else 0.0) + m.angle_offset)
                         lo, hi = m.limits[0] + MOTOR_LIMIT_TAPER, m.limits[1] - MOTOR_LIMIT_TAPER
                         excess = rel - min(max(rel, lo), hi)
                         if excess and (excess > 0) == (a > 0):
                             impulse *= max(0.0, 1.0 - abs(excess) / MOTOR_LIMIT_TAPER)
-                    spins.append((body_a, impulse * m.inv_inertia_a))
-                    spins.append((body_b, -impulse * m.inv_inertia_b))
-                for body, dw in spins:
-                    if body:
-                        body.angular_velocity += dw
+                    motor.rate = -target
+                    motor.max_force = impulse / PHYSICS_DT
                 for body, t in thrusters:
                     a = act[4 + t.binding]
                     if a:

@@ -16,7 +16,7 @@ from torchrl.envs.utils import check_env_specs
 from rapac_rl.envs import list_envs, make_env
 from rapac_rl.envs.kinetix import (LEVELS, Role, SceneBatch, load_scene, make_kinetix_env,
                                    register_gym_envs, render_scene)
-from rapac_rl.envs.kinetix.batch import body_poses
+from rapac_rl.envs.kinetix.batch import body_poses, pivot_gaps
 from rapac_rl.envs.kinetix.importer import import_kinetix_level
 from rapac_rl.envs.kinetix.scene import Scene, components
 
@@ -188,18 +188,46 @@ def test_binding_moves_its_bodies_only(level, entry):
 
 @pytest.mark.parametrize("level", ["grasp_easy", "catcher_v3"])
 def test_motor_law_routes_each_binding(level):
-    """The vectorised motor law only turns joints bound to the driven entry."""
+    """The vectorised motor law only engages the motors bound to the driven entry."""
     sim = SceneBatch(level)
     table = sim._motors
     records = sim._records[:, sim._rows]
     for entry in load_scene(level).motor_bindings:
-        action = np.zeros((1, 6))
-        action[0, entry] = 1.0
-        change = table.spin_change(records, action)[0]
-        bound = {k for m in sim.plan.motors if m.binding == entry for k in (m.a, m.b)}
-        for k in range(sim.plan.num_dynamic):
-            if k not in bound:
-                assert change[k] == 0.0
+        action = np.zeros((2, 6))
+        action[:, entry] = (1.0, -1.0)  # a motor at a joint limit pulls one way only
+        rate, max_force = table.drive(np.repeat(records, 2, axis=0), action)
+        bound = np.asarray([m.binding == entry for m in sim.plan.motors])
+        assert (max_force[:, bound].max(axis=0) > 0).all() and (max_force[:, ~bound] == 0).all()
+        assert (rate[:, ~bound] == 0).all()
+
+
+@pytest.mark.parametrize("level", ["h17_unicycle", "mjc_swimmer", "trampoline"])
+@pytest.mark.parametrize("value", [0.5, -0.5])
+def test_motor_pulls_relative_spin_toward_its_target(level, value):
+    sim = SceneBatch(level)
+    action = np.zeros((1, 6))
+    action[0, :4] = value
+    for _ in range(3):
+        sim.step(action)
+    state = sim.get_state()[0]
+    for m in sim.plan.motors:
+        spin = (state[m.b, 5] if m.b >= 0 else 0.0) - (state[m.a, 5] if m.a >= 0 else 0.0)
+        target = m.target_speed * value
+        assert 0.0 < spin / target <= 1.05, f"{level}: w_b - w_a = {spin:.2f}, target {target:.2f}"
+
+
+@pytest.mark.parametrize("level", ["grasp_easy", "mjc_half_cheetah", "catapult", "mjc_walker"])
+def test_pivots_hold_under_motor_actions(level):
+    """Full motor actions must not pull the revolute joints apart (they once did, by 1.5 m)."""
+    scene, sim = load_scene(level), SceneBatch(level, num_envs=2)
+    rng = np.random.default_rng(0)
+    for t in range(60):
+        action = np.zeros((2, 6))
+        action[0, :4] = 1.0
+        action[1, :4] = np.clip(rng.normal(0.0, 1.0, 4), -1.0, 1.0)
+        sim.step(action)
+        gap = pivot_gaps(scene, sim.body_poses()).max()
+        assert gap < 0.1, f"{level}: a pivot is {gap:.3f} m apart at step {t}"
 
 
 def test_partial_reset_resets_only_chosen_envs():

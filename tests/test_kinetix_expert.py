@@ -10,7 +10,7 @@ import torch
 from rapac_rl.envs.kinetix import make_kinetix_env
 from rapac_rl.experts import MPPIExpert, expert_config, run_episode
 from rapac_rl.experts.episodes import episode_seed
-from rapac_rl.experts.evaluate import markdown_table, standard_error
+from rapac_rl.experts.evaluate import markdown_table
 
 torch.set_num_threads(1)
 
@@ -74,7 +74,6 @@ def test_markdown_table_reports_rate_error_and_count():
     results = {"catapult": {"modes": {"free": {"success": [True, True, False, True]}}}}
     table = markdown_table(results)
     assert "0.750 ± 0.217 (4)" in table
-    assert standard_error([True] * 10) == 0.0
 
 
 def test_via_routes_the_distance_over_an_obstacle():

@@ -34,13 +34,14 @@ Example:
 from __future__ import annotations
 
 import json
-import os
 import shutil
 from pathlib import Path
 
 import numpy as np
 import torch
 from tensordict import TensorDict
+
+from rapac_rl.results import write_json_atomic
 
 METADATA = "metadata.json"
 CHUNKS = "chunks"
@@ -62,10 +63,7 @@ def read_metadata(folder: str | Path) -> dict | None:
 
 def write_metadata(folder: str | Path, metadata: dict) -> None:
     """Replaces the folder's metadata atomically."""
-    path = Path(folder) / METADATA
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(metadata, indent=1))
-    os.replace(tmp, path)
+    write_json_atomic(Path(folder) / METADATA, metadata)
 
 
 def finished_episodes(metadata: dict) -> set[int]:

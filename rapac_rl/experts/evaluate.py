@@ -13,10 +13,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
-import os
 import time
 from pathlib import Path
+
+from rapac_rl.results import standard_error, write_json_atomic
 
 # (delay d, request interval s, planner knows its committed actions)
 MODES: dict[str, tuple[int, int, bool]] = {
@@ -50,15 +50,6 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     return parser.parse_args(argv)
 
 
-def standard_error(successes: list[bool]) -> float:
-    """Binomial standard error of a success rate."""
-    n = len(successes)
-    if n == 0:
-        return float("nan")
-    p = sum(successes) / n
-    return math.sqrt(p * (1.0 - p) / n)
-
-
 def markdown_table(results: dict, modes: list[str] | None = None) -> str:
     """One row per level: success rate +- standard error (episodes) for every mode."""
     modes = modes or [m for m in MODES if any(m in r["modes"] for r in results.values())]
@@ -69,17 +60,11 @@ def markdown_table(results: dict, modes: list[str] | None = None) -> str:
             runs = r["modes"].get(mode, {}).get("success", [])
             if runs:
                 rate = sum(runs) / len(runs)
-                cells.append(f"{rate:.3f} ± {standard_error(runs):.3f} ({len(runs)})")
+                cells.append(f"{rate:.3f} ± {standard_error(rate, len(runs)):.3f} ({len(runs)})")
             else:
                 cells.append("-")
         lines.append(f"| {level} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
-
-
-def _save(path: Path, results: dict) -> None:
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(results, indent=1))
-    os.replace(tmp, path)
 
 
 def evaluate(args: argparse.Namespace) -> dict:
@@ -114,12 +99,12 @@ def evaluate(args: argparse.Namespace) -> dict:
                 runs["success"].append(outcome.success)
                 runs["steps"].append(outcome.steps)
                 runs["seconds"].append(round(time.perf_counter() - start, 2))
-                _save(path, results)
+                write_json_atomic(path, results)
                 done = len(runs["success"])
                 if done % 10 == 0 or done == args.episodes:
                     rate = sum(runs["success"]) / done
                     print(f"{level} {mode}: {done}/{args.episodes} episodes, success "
-                          f"{rate:.3f} ± {standard_error(runs['success']):.3f}, "
+                          f"{rate:.3f} ± {standard_error(rate, done):.3f}, "
                           f"{sum(runs['seconds']) / sum(runs['steps']) * 1e3:.0f} ms/step",
                           flush=True)
     return results

@@ -41,7 +41,9 @@ class SceneBatch:
 
     The batch keeps a copy of every body record (``[N, R, 6]``, refreshed after each
     physics step with one batched read per space) so that the motor law runs vectorised
-    over all copies and observations need no per-body Python calls.
+    over all copies and observations need no per-body Python calls. Motors are
+    ``SimpleMotor`` constraints whose rate and torque limit follow the Kinetix law at
+    every physics step (see :class:`_MotorTable`).
 
     Args:
         scene: a level name, a :class:`~.scene.Scene` or a :class:`~.builder.ScenePlan`.
@@ -122,11 +124,7 @@ class SceneBatch:
         spaces = self.spaces
         for substep in range(substeps):
             if self._motors:
-                spin = self._io.spin
-                spin[:] = self._records[:, :, 5]
-                spin[:, self._rows] += self._motors.spin_change(
-                    self._records[:, self._rows], action)
-                self._io.write_spin()
+                self._drive_motors(action)
             for space, thrusters, act in zip(spaces, self._thrusters, actions):
                 for body, entry, impulse, point in thrusters:
                     a = act[entry]
@@ -140,6 +138,14 @@ class SceneBatch:
             np.maximum(reward, np.where(red, -1.0, np.where(blue, 1.0, 0.0)), out=reward)
             self.contacts[:] = False
         return reward
+
+    def _drive_motors(self, action: np.ndarray) -> None:
+        """Sets every copy's motor constraints from the Kinetix law at the current spins."""
+        rate, max_force = self._motors.drive(self._records[:, self._rows], action)
+        for copy, rates, forces in zip(self.copies, rate.tolist(), max_force.tolist()):
+            for motor, r, f in zip(copy.motors, rates, forces):
+                motor.rate = r
+                motor.max_force = f
 
     def _clip_velocities(self) -> None:
         """Kinetix's velocity limits, written back only into the copies that exceed them."""
@@ -158,7 +164,17 @@ class SceneBatch:
 
 
 class _MotorTable:
-    """All motors of a level as arrays, for the motor law vectorised over copies."""
+    """All motors of a level as arrays, for the motor law vectorised over copies.
+
+    Kinetix pulls the relative spin ``w_b - w_a`` toward ``speed * action`` with the
+    impulse ``gain * tanh(0.1 e)`` once per physics step, outside its solver. Applied that
+    way in pymunk, the kick overshoots (a power-3 motor changes ``e`` by about 4.5 e per
+    step) and the pivots come apart by up to a metre. Here each motor is a
+    ``SimpleMotor`` constraint solved together with the pivots: it drives the relative
+    spin to the same target with an impulse capped at the law's ``|gain * tanh(0.1 e)|``
+    (``e`` at the start of the physics step), so it pulls exactly as hard as the law
+    whenever the law would not overshoot its target, and stops at the target otherwise.
+    """
 
     def __init__(self, plan: ScenePlan) -> None:
         motors = plan.motors
@@ -176,32 +192,30 @@ class _MotorTable:
                                for m in motors])
         self.high = np.asarray([m.limits[1] - MOTOR_LIMIT_TAPER if m.limits else inf
                                 for m in motors])
-        # spin change of each body per unit impulse of each motor: [M, D]
-        spread = np.zeros((self.count, d + 1))
-        for k, m in enumerate(motors):
-            spread[k, self.a[k]] += m.inv_inertia_a
-            spread[k, self.b[k]] -= m.inv_inertia_b
-        self.spread = spread[:, :d]
 
     def __bool__(self) -> bool:
         return self.count > 0
 
-    def spin_change(self, records: np.ndarray, action: np.ndarray) -> np.ndarray:
-        """Angular velocity change [N, D] of the dynamic bodies from pymunk records [N, D, 6]."""
+    def drive(self, records: np.ndarray, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``SimpleMotor`` settings ``(rate, max_force)``, each [N, M], from pymunk records [N, D, 6].
+
+        Chipmunk's motor drives ``w_b - w_a`` to ``-rate``, with at most ``max_force * dt``
+        of impulse per physics step.
+        """
         n = records.shape[0]
         pad = np.zeros((n, 1))
         w = np.concatenate([records[:, :, 5], pad], axis=1)
         angle = np.concatenate([records[:, :, 0], pad], axis=1)
         a = action[:, self.binding]
-        error = (w[:, self.b] - w[:, self.a]) - self.speed * a
-        impulse = self.gain * np.tanh(MOTOR_DECAY * error)
+        target = self.speed * a
+        impulse = self.gain * np.abs(np.tanh(MOTOR_DECAY * (w[:, self.b] - w[:, self.a] - target)))
         # fade out within 0.1 rad of a limit, unless driving away from it
         rel = angle[:, self.b] - angle[:, self.a] + self.offset
         excess = rel - np.clip(rel, self.low, self.high)
         taper = np.clip(1.0 - np.abs(excess) / MOTOR_LIMIT_TAPER, 0.0, 1.0)
         away = (excess == 0) | (np.sign(excess) != np.sign(a))
         impulse *= np.where(away, 1.0, taper) * (a != 0)
-        return impulse @ self.spread
+        return -target, impulse / PHYSICS_DT
 
 
 def dynamic_shape_kinematics(plan: ScenePlan, state: np.ndarray):
@@ -239,4 +253,22 @@ def body_poses(plan: ScenePlan, state: np.ndarray) -> dict[str, np.ndarray]:
             "angular_velocity": angular_velocity}
 
 
-__all__ = ["SceneBatch", "STATE_FIELDS", "FRAME_SKIP", "body_poses", "dynamic_shape_kinematics"]
+def pivot_gaps(scene: Scene, poses: dict[str, np.ndarray]) -> np.ndarray:
+    """World distance [N, J] between the two anchors of every revolute joint.
+
+    ``poses`` comes from :func:`body_poses`; a perfect pivot keeps its gap at 0.
+    """
+    position, angle = poses["position"], poses["angle"]
+
+    def world(body: int, anchor) -> np.ndarray:
+        c, s = np.cos(angle[:, body]), np.sin(angle[:, body])
+        return position[:, body] + np.stack([c * anchor[0] - s * anchor[1],
+                                             s * anchor[0] + c * anchor[1]], axis=-1)
+
+    gaps = [np.linalg.norm(world(j.a, j.anchor_a) - world(j.b, j.anchor_b), axis=-1)
+            for j in scene.joints if not j.fixed]
+    return np.stack(gaps, axis=1) if gaps else np.zeros((position.shape[0], 0))
+
+
+__all__ = ["SceneBatch", "STATE_FIELDS", "FRAME_SKIP", "body_poses", "dynamic_shape_kinematics",
+           "pivot_gaps"]

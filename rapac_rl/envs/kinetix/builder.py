@@ -61,8 +61,6 @@ class MotorPlan:
     binding: int
     target_speed: float  # rad/s per unit action
     gain: float  # impulse per unit tanh(0.1 e) per physics step
-    inv_inertia_a: float
-    inv_inertia_b: float
     angle_offset: float  # Kinetix relative rotation = angle_b - angle_a + angle_offset
     limits: tuple[float, float] | None
 
@@ -176,7 +174,6 @@ def plan_scene(scene: Scene) -> ScenePlan:
             a=int(body_of_shape[j.a]), b=int(body_of_shape[j.b]), binding=j.motor.binding,
             target_speed=j.motor.speed * MOTOR_SPEED,
             gain=MOTOR_POWER * j.motor.power * PHYSICS_DT / (inv_a + inv_b),
-            inv_inertia_a=inv_a, inv_inertia_b=inv_b,
             angle_offset=float(shape_angle[j.b] - shape_angle[j.a] - j.rotation),
             limits=j.limits,
         ))
@@ -221,6 +218,7 @@ class BuiltSpace:
     bodies: list[pymunk.Body]  # dynamic rigid bodies, in plan order
     shapes: list[pymunk.Shape]  # one per scene body
     contacts: np.ndarray
+    motors: list[pymunk.SimpleMotor]  # one per plan motor, driven by the caller
 
 
 def _touch(arbiter: pymunk.Arbiter, space: pymunk.Space, flag: tuple[np.ndarray, int]) -> None:
@@ -285,7 +283,17 @@ def build_space(plan: ScenePlan, contacts: np.ndarray | None = None) -> BuiltSpa
             c.collide_bodies = False
         space.add(*constraints)
 
+    motors = []
+    for m in plan.motors:
+        motor = pymunk.SimpleMotor(bodies[m.a] if m.a >= 0 else space.static_body,
+                                   bodies[m.b] if m.b >= 0 else space.static_body, 0.0)
+        motor.max_force = 0.0
+        motor.collide_bodies = False
+        motors.append(motor)
+    space.add(*motors)
+
     contacts = np.zeros(2, dtype=bool) if contacts is None else contacts
     space.on_collision(Role.GREEN, Role.RED, pre_solve=_touch, data=(contacts, 0))
     space.on_collision(Role.GREEN, Role.BLUE, pre_solve=_touch, data=(contacts, 1))
-    return BuiltSpace(space=space, bodies=bodies, shapes=shapes, contacts=contacts)
+    return BuiltSpace(space=space, bodies=bodies, shapes=shapes, contacts=contacts,
+                      motors=motors)

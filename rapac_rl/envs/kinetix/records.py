@@ -26,9 +26,7 @@ import pymunk.batch as pb
 
 ALL = (pb.BodyFields.ANGLE | pb.BodyFields.POSITION | pb.BodyFields.VELOCITY
        | pb.BodyFields.ANGULAR_VELOCITY)
-SPIN = pb.BodyFields.ANGULAR_VELOCITY
 _GET = pb.ffi.addressof(pb.lib, "pmSpaceBodyGetIteratorFuncBatched")
-_SET = pb.ffi.addressof(pb.lib, "pmSpaceBodySetIteratorFuncBatched")
 
 
 def _job(buffer: pb.Buffer, fields: pb.BodyFields):
@@ -40,7 +38,7 @@ def _job(buffer: pb.Buffer, fields: pb.BodyFields):
 
 
 class BodyRecords:
-    """Reads all records [N, R, 6] and writes angular velocities [N, R] of N spaces.
+    """Reads all records [N, R, 6] of N spaces in one C call each, and writes them back.
 
     All spaces must hold the same number of bodies (copies of one scene).
     """
@@ -52,11 +50,6 @@ class BodyRecords:
         self._read_jobs = [_job(b, ALL) for b in self._read_buffers]
         self.num_records = len(self._ids(spaces[0]))  # the space's static body included
         self.records = np.zeros((len(spaces), self.num_records, 6))
-        self.spin = np.zeros((len(spaces), self.num_records))
-        self._spin_buffers = [pb.Buffer() for _ in spaces]
-        for buffer, row in zip(self._spin_buffers, self.spin):
-            buffer.set_float_buf(row)
-        self._spin_jobs = [_job(b, SPIN) for b in self._spin_buffers]
         self._views: list = [None] * len(spaces)
         self._pointers: list = [None] * len(spaces)
         self.read()
@@ -90,13 +83,6 @@ class BodyRecords:
         """Points slot ``env_id`` at a new space built like the old one."""
         self._space_objects[env_id] = space
         self._spaces[env_id] = space._space
-
-    def write_spin(self) -> None:
-        """Writes ``spin`` (angular velocity per record) into every space."""
-        each_body = pb.lib.cpSpaceEachBody
-        for space, buffer, job in zip(self._spaces, self._spin_buffers, self._spin_jobs):
-            buffer._float_arr.num = 0
-            each_body(space, _SET, job)
 
     def write(self, env_id: int, records: np.ndarray) -> None:
         """Writes whole records [R, 6] into one space (public pymunk path; not hot)."""

@@ -12,9 +12,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 from collections import Counter
 from pathlib import Path
+
+from rapac_rl.results import standard_error, write_json_atomic
 
 
 def summarise(records: list[dict]) -> dict:
@@ -22,7 +23,7 @@ def summarise(records: list[dict]) -> dict:
     n = len(records)
     p = sum(r["success"] for r in records) / n if n else 0.0
     failed = Counter(r.get("final_stage", r["stages"][-1]) for r in records if not r["success"])
-    return dict(episodes=n, success_rate=p, stderr=math.sqrt(p * (1 - p) / n) if n else 0.0,
+    return dict(episodes=n, success_rate=p, stderr=standard_error(p, n) if n else 0.0,
                 mean_length=sum(r["length"] for r in records) / n if n else 0.0,
                 failures_by_final_stage=dict(failed))
 
@@ -47,10 +48,7 @@ def evaluate(task: str, episodes: int, out: Path, seed: int = 0) -> dict:
         records.append(dict(episode=i, seed=seed + i, success=ep.success, length=ep.length,
                             final_stage=ep.final_stage, stages=ep.stages))
         summary = summarise(records)
-        tmp = path.with_suffix(".tmp")
-        tmp.write_text(json.dumps(dict(task=task, seed=seed, summary=summary,
-                                       episodes=records), indent=1))
-        tmp.replace(path)
+        write_json_atomic(path, dict(task=task, seed=seed, summary=summary, episodes=records))
     return summarise(records[:episodes])
 
 

@@ -6,7 +6,8 @@ steps) and times one chunk of each method on the same request batch:
 
   base               FlowActor: 5 Euler steps of the flow mixer
   base (2nd copy)    the same on a second copy: how far two identical timings differ
-  rapac              RAPACActor as trained and evaluated: pending encoder + LoRA unmerged
+  rapac              RAPACActor as trained and evaluated: pending encoder + LoRA unmerged (each adapted
+                     layer reuses its composed W + sBA until a factor changes; see LoRALinear)
   rapac merged       RAPACActor.merged(): LoRA folded into the base weights, encoder still runs
   rapac B(Ax) only   rapac with LoRALinear.compose_factors = False (always the factored order)
   rapac via peft     rapac with peft's LoRA layers and the same weights (the earlier implementation)
@@ -151,7 +152,7 @@ def build(size: str, generator: torch.Generator):
     except ImportError:
         pass
     methods["rtc (soft)"] = RTCActor(copy.deepcopy(policy), RTCConfig(execute=EXECUTE, mask="soft"), **keys).eval()
-    return methods, a2c2, fix, rapac.parameter_report(), len(lora_layers(rapac.policy.net))
+    return methods, a2c2, fix, rapac.parameter_report(), lora_layers(rapac.policy.net)
 
 
 def dit_build(size: str, generator: torch.Generator):
@@ -171,7 +172,7 @@ def dit_build(size: str, generator: torch.Generator):
         "rapac merged": rapac.merged(),
         "rtc (soft)": RTCActor(copy.deepcopy(policy), RTCConfig(execute=CAN.execute, mask="soft"), **keys).eval(),
     }
-    return methods, rapac.parameter_report(), len(lora_layers(rapac.policy.net))
+    return methods, rapac.parameter_report(), lora_layers(rapac.policy.net)
 
 
 def check(methods: dict, td: TensorDict) -> float:
@@ -234,10 +235,12 @@ def time_batches(label: str, methods: dict, make_request, batches: list[int], re
             summary.append((label, batch, k, v * 1e3, v / best["base"]))
 
 
-def report_sizes(label: str, report: dict, n_layers: int) -> None:
-    print(f"\nsize {label}: base {report['base']:,} parameters; LoRA r16 on {n_layers} linears "
+def report_sizes(label: str, report: dict, layers: list[LoRALinear]) -> None:
+    composed = sum(layer.in_features * layer.out_features for layer in layers)
+    print(f"\nsize {label}: base {report['base']:,} parameters; LoRA r16 on {len(layers)} linears "
           f"{report['lora']:,} ({report['lora_share']:.2%} of base); encoder {report['encoder']:,}; "
-          f"trainable {report['trainable']:,} ({report['trainable_share']:.2%})")
+          f"trainable {report['trainable']:,} ({report['trainable_share']:.2%}); unmerged rapac keeps "
+          f"{composed:,} composed weights ({composed / report['base']:.0%} of base)")
 
 
 def main() -> None:
@@ -264,8 +267,8 @@ def main() -> None:
         print(f"\nflow mixer, best of {args.repeats} interleaved rounds; obs {OBS}, action {ACTION}, H {HORIZON}, "
               f"d_max {MAX_DELAY}, K {EXECUTE}, 5 Euler steps")
     for size in filter(None, args.sizes.split(",")):
-        methods, a2c2, fix, report, n_layers = build(size, generator)
-        report_sizes(size, report, n_layers)
+        methods, a2c2, fix, report, layers = build(size, generator)
+        report_sizes(size, report, layers)
 
         def a2c2_calls(td, batch, a2c2=a2c2, fix=fix):
             step = control_step(batch, generator)
@@ -280,12 +283,12 @@ def main() -> None:
         time_batches(size, methods, lambda b: request(b, generator), [int(b) for b in args.batches.split(",")],
                      args.repeats, args, summary, a2c2_calls)
     for size in filter(None, args.dit_sizes.split(",")):
-        methods, report, n_layers = dit_build(size, generator)
+        methods, report, layers = dit_build(size, generator)
         sampler = methods["base"].policy.schedule
         print(f"\ndiffusion transformer, best of {args.dit_repeats} interleaved rounds; obs 2 x {CAN.obs_shape[-1]}, action "
               f"{CAN.action}, H {CAN.horizon}, d_max {CAN.max_delay}, K {CAN.execute}, "
               f"{sampler.inference_steps} {sampler.sampler.upper()} steps")
-        report_sizes(f"dit-{size}", report, n_layers)
+        report_sizes(f"dit-{size}", report, layers)
         time_batches(f"dit-{size}", methods, lambda b: request(b, generator, CAN),
                      [int(b) for b in args.dit_batches.split(",")], args.dit_repeats, args, summary)
     print("\nratio to base (ms per chunk in brackets)")

@@ -122,6 +122,24 @@ def test_both_association_orders_agree(tmp_path):
     assert all(layer.lora_B.default.weight.abs().max() > 0 for layer in lora_layers(actor.policy.net))
 
 
+def test_composed_weight_is_rebuilt_only_when_a_factor_changes(tmp_path, monkeypatch):
+    from rapac_rl.policies.lora import LoRALinear, lora_layers
+
+    actor, _ = trained_rapac(tmp_path)
+    layers = lora_layers(actor.policy.net)
+    calls = []
+    original = LoRALinear.composed_weight
+    monkeypatch.setattr(LoRALinear, "composed_weight", lambda self: calls.append(self) or original(self))
+    td = request_td(d=2)
+    first = actor(td.clone())["action_chunk"]
+    actor(td.clone())
+    assert len(calls) == len(layers)  # once per layer, not per Euler step or per chunk
+    with torch.no_grad():
+        layers[0].lora_B.default.weight.mul_(2.0)  # as an optimizer step would
+    changed = actor(td.clone())["action_chunk"]
+    assert len(calls) == len(layers) + 1 and not torch.equal(first, changed)
+
+
 def test_merged_copy_folds_lora_and_keeps_the_encoder(tmp_path):
     from rapac_rl.policies.lora import lora_layers
 

@@ -10,8 +10,10 @@ names are peft's (``<layer>.base_layer.weight``, ``<layer>.lora_A.default.weight
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import math
+from collections.abc import Iterator
 from dataclasses import asdict, dataclass
 
 import torch
@@ -62,6 +64,14 @@ class LoRALinear(nn.Module):
     differ in the last bits of the float rounding. ``compose_factors = False`` always
     uses ``B (A x)``.
 
+    A sampler that calls the net many times per chunk (Euler or denoising steps) runs
+    inside :func:`composed_weights`: there each adapted layer uses the composed weight
+    ``W + (alpha/r) B A``, which it keeps between chunks and builds again only when
+    ``W``, ``A`` or ``B`` changed (an optimizer step, a loaded state dict). The factors
+    stay separate parameters and ``enabled = False`` still runs the frozen layer alone, so
+    nothing is merged; an adapted layer then costs what a merged one does, for one extra
+    ``[out, in]`` tensor of memory.
+
     Examples:
         >>> import torch
         >>> layer = LoRALinear(torch.nn.Linear(4, 3), rank=2, alpha=2)
@@ -90,18 +100,39 @@ class LoRALinear(nn.Module):
         nn.init.kaiming_uniform_(self.lora_A[ADAPTER].weight, a=math.sqrt(5))
         nn.init.zeros_(self.lora_B[ADAPTER].weight)
         self.enabled = True
+        self.composed: torch.Tensor | None = None  # W + sBA while in composed_weights()
+        self._cache: tuple[tuple, torch.Tensor] | None = None  # (factor versions, W + sBA)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         base = self.base_layer
         if not self.enabled:
             return base(x)
+        if self.composed is not None:
+            return F.linear(x, self.composed, base.bias)
         a, b = self.lora_A[ADAPTER].weight, self.lora_B[ADAPTER].weight
         if self.training:  # peft's formula, dropout on the adapter's input only
             return base(x) + F.linear(F.linear(self.lora_dropout[ADAPTER](x), a), b) * self.scaling
         n_in, n_out = self.in_features, self.out_features
         if self.compose_factors and (x.numel() // n_in) * (n_in + n_out) >= n_in * n_out:
-            return F.linear(x, torch.addmm(base.weight, b, a, alpha=self.scaling), base.bias)
+            return F.linear(x, self.composed_weight(), base.bias)
         return F.linear(x, base.weight, base.bias).add_(F.linear(F.linear(x, a), b), alpha=self.scaling)
+
+    def cached_composed_weight(self) -> torch.Tensor:
+        """:meth:`composed_weight`, reused while none of ``W``, ``A``, ``B`` has changed."""
+        modules = self._modules  # plain dict lookups: this runs once per layer and chunk
+        w = modules["base_layer"]._parameters["weight"]
+        a = modules["lora_A"]._modules[ADAPTER]._parameters["weight"]
+        b = modules["lora_B"]._modules[ADAPTER]._parameters["weight"]
+        key = (w._version, a._version, b._version, w.data_ptr(), a.data_ptr(), b.data_ptr())
+        cache = self._cache
+        if cache is None or cache[0] != key:
+            cache = self._cache = (key, self.composed_weight())
+        return cache[1]
+
+    def composed_weight(self) -> torch.Tensor:
+        """``W + (alpha / r) B A``, ``[out, in]`` (a new tensor; ``W`` is untouched)."""
+        return torch.addmm(self.base_layer.weight, self.lora_B[ADAPTER].weight, self.lora_A[ADAPTER].weight,
+                           alpha=self.scaling)
 
     def delta_weight(self) -> torch.Tensor:
         """``(alpha / r) B A``, ``[out, in]``."""
@@ -153,6 +184,26 @@ def is_lora_name(name: str) -> bool:
 def lora_layers(net: nn.Module) -> list[LoRALinear]:
     """The adapter-carrying layers of ``net``."""
     return [m for m in net.modules() if isinstance(m, LoRALinear)]
+
+
+@contextlib.contextmanager
+def composed_weights(layers: list[LoRALinear]) -> Iterator[None]:
+    """Within the block, each of ``layers`` (enabled, in eval mode) runs as one linear with ``W + (alpha/r) B A``.
+
+    For the many net calls of one sampled chunk, without gradients. Layers in training
+    mode (dropout), disabled ones and ``compose_factors = False`` keep their own path.
+    """
+    if torch.is_grad_enabled():
+        raise RuntimeError("composed_weights is for inference; run it under torch.no_grad()")
+    active = [layer for layer in layers if layer.enabled and not layer.training] if LoRALinear.compose_factors else []
+    # object.__setattr__: nn.Module's own costs more than the rest of this per layer and chunk
+    for layer in active:
+        object.__setattr__(layer, "composed", layer.cached_composed_weight())
+    try:
+        yield
+    finally:
+        for layer in active:
+            object.__setattr__(layer, "composed", None)
 
 
 def set_lora_enabled(net: nn.Module, enabled: bool) -> None:

@@ -14,7 +14,8 @@ from tensordict.utils import NestedKey
 from torch import nn
 
 from rapac_rl.policies.generator_actor import ChunkGenerator, GeneratorActor
-from rapac_rl.policies.lora import LoRAConfig, add_lora, lora_state_dict, merge_lora, set_lora_enabled
+from rapac_rl.policies.lora import (LoRAConfig, add_lora, composed_weights, lora_layers, lora_state_dict,
+                                   merge_lora, set_lora_enabled)
 
 
 @dataclass(frozen=True)
@@ -132,6 +133,7 @@ class RAPACActor(GeneratorActor):
         self.config = config
         self.alignment = config.spec.alignment
         add_lora(policy.net, config.lora)
+        self._adapters = lora_layers(policy.net)
         self.encoder = None
         if config.spec.pending:
             self.encoder = policy.pending_encoder(config)
@@ -151,6 +153,7 @@ class RAPACActor(GeneratorActor):
         memo = {} if self.generator is None else {id(self.generator): self.generator}
         actor = copy.deepcopy(self, memo)
         actor.policy.net = merge_lora(actor.policy.net)
+        actor._adapters = []
         actor.is_merged = True
         return actor
 
@@ -200,7 +203,8 @@ class RAPACActor(GeneratorActor):
         if self.encoder is not None:
             pending, mask = self.normalize_pending(tensordict.get(self.pending_keys[0]), tensordict.get(self.pending_keys[1]))
             condition = self.pending_condition(pending, mask)
-        return self.policy.sample(obs, noise, condition, generator=self.generator)
+        with composed_weights(self._adapters):
+            return self.policy.sample(obs, noise, condition, generator=self.generator)
 
     def loss(self, batch: TensorDictBase, generator: torch.Generator | None = None) -> torch.Tensor:
         """The base's own loss (flow matching or noise prediction) on a batch of :mod:`rapac_rl.data.samples`.

@@ -81,3 +81,17 @@ def test_workers_record_the_same_episodes(tmp_path):
     one, _ = load_demos(tmp_path / "one")
     two, meta = load_demos(tmp_path / "two")
     assert meta["episodes"] == 2 and torch.equal(one["action"], two["action"])
+
+
+def test_expert_episode_replays_into_a_gif_and_a_strip(tmp_path):
+    from rapac_rl.envs.kinetix.pictures import replay_frames, write_expert_episode
+
+    record(tmp_path / "demos", 1)
+    data, _ = load_demos(tmp_path / "demos")
+    frames, reward = replay_frames("cartpole_thrust", data["action"].numpy(), size=48)
+    assert len(frames) == data.batch_size[0] + 1
+    assert reward == float(data["reward"][-1])  # the replay ends as the recorded episode did
+    paths = write_expert_episode(tmp_path / "demos", 0, tmp_path / "pictures", size=48)
+    assert [p.suffix for p in paths] == [".gif", ".png"] and all(p.stat().st_size for p in paths)
+    with pytest.raises(ValueError, match="episode 5"):
+        write_expert_episode(tmp_path / "demos", 5, tmp_path / "pictures")

@@ -21,15 +21,21 @@ EMA the checkpoint's weights are the averages), and logs the loss with a torchrl
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
 KINDS = ("base", "rapac", "a2c2")
 
-#: Per task family: the base policy, chunk length H, d_max and whether the weights are averaged (EMA).
+#: Per task family: the base policy, chunk length H, d_max, whether the weights are averaged
+#: (EMA) and the optimizer recipe. RoboMimic's is Diffusion Policy's for its transformer
+#: (AdamW 1e-4, weight decay 1e-3, linear warm-up then cosine decay); Kinetix keeps a
+#: constant 3e-4.
 TASK_DEFAULTS = {
-    "kinetix": {"policy": "flow", "horizon": 8, "max_delay": 4, "ema": False},
-    "robomimic": {"policy": "dit", "horizon": 16, "max_delay": 7, "ema": True},
+    "kinetix": {"policy": "flow", "horizon": 8, "max_delay": 4, "ema": False,
+                "lr": 3e-4, "weight_decay": 1e-4, "warmup_steps": 0, "lr_schedule": "constant"},
+    "robomimic": {"policy": "dit", "horizon": 16, "max_delay": 7, "ema": True,
+                  "lr": 1e-4, "weight_decay": 1e-3, "warmup_steps": 500, "lr_schedule": "cosine"},
 }
 
 
@@ -62,8 +68,13 @@ def build_parser() -> argparse.ArgumentParser:
                         help="keep an EMA of the trained weights and save it (default: on for RoboMimic)")
     parser.add_argument("--steps", type=int, default=10_000, help="optimizer steps in all (default: 10000)")
     parser.add_argument("--batch-size", type=int, default=256, help="default: 256")
-    parser.add_argument("--lr", type=float, default=3e-4, help="AdamW learning rate (default: 3e-4)")
-    parser.add_argument("--weight-decay", type=float, default=1e-4, help="default: 1e-4")
+    parser.add_argument("--lr", type=float, help="AdamW peak learning rate (default: 3e-4 on Kinetix, 1e-4 on RoboMimic)")
+    parser.add_argument("--weight-decay", type=float, help="AdamW weight decay (default: 1e-4 on Kinetix, 1e-3 on RoboMimic)")
+    parser.add_argument("--warmup-steps", type=int,
+                        help="steps of linear learning-rate warm-up from 0 (default: 0 on Kinetix, 500 on RoboMimic)")
+    parser.add_argument("--lr-schedule", choices=("constant", "cosine"),
+                        help="after the warm-up: constant, or cosine decay to 0 at --steps "
+                        "(default: constant on Kinetix, cosine on RoboMimic)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--save-every", type=int, default=1000, help="steps between checkpoints (default: 1000)")
     parser.add_argument("--log-every", type=int, default=50, help="steps between logged losses (default: 50)")
@@ -72,6 +83,16 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--threads", type=int, default=1, help="torch CPU threads (default: 1)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     return parser
+
+
+def learning_rate(step: int, peak: float, warmup: int, total: int, schedule: str) -> float:
+    """The learning rate of optimizer step ``step`` (0-based): linear warm-up, then constant or cosine to 0."""
+    if step < warmup:
+        return peak * (step + 1) / warmup
+    if schedule == "cosine":
+        progress = (step - warmup) / max(1, total - warmup)
+        return peak * 0.5 * (1.0 + math.cos(math.pi * min(1.0, progress)))
+    return peak
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -208,6 +229,8 @@ def run(args) -> None:
     bar = tqdm(range(start, args.steps), initial=start, total=args.steps, desc=f"train {args.kind}",
                disable=args.no_progress)
     for step in bar:
+        for group in optimizer.param_groups:
+            group["lr"] = learning_rate(step, args.lr, args.warmup_steps, args.steps, args.lr_schedule)
         loss = job.loss(job.buffer.sample())
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
@@ -217,6 +240,7 @@ def run(args) -> None:
         done = step + 1
         if done % args.log_every == 0 or done == args.steps:
             logger.log_scalar("loss", loss.item(), step=done)
+            logger.log_scalar("lr", optimizer.param_groups[0]["lr"], step=done)
             bar.set_postfix(loss=f"{loss.item():.4f}")
         if done % args.save_every == 0 and done < args.steps:
             save(latest, done)

@@ -58,3 +58,13 @@ def test_mismatched_resume_and_demos_are_refused(tmp_path):
     with pytest.raises(SystemExit, match="demonstrations of 'kinetix/cartpole_thrust', not of --task 'kinetix/catapult'"):
         main(["base", *common(demos, tmp_path / "other", 2), "--task", "kinetix/catapult"])
     assert main(["rapac", *common(demos, tmp_path / "rapac", 2)]) == 2  # no --base
+
+
+def test_learning_rate_warms_up_then_follows_its_schedule():
+    from rapac_rl.train import learning_rate
+
+    assert learning_rate(0, 1.0, 4, 12, "cosine") == 0.25 and learning_rate(3, 1.0, 4, 12, "cosine") == 1.0
+    assert learning_rate(4, 1.0, 4, 12, "cosine") == 1.0
+    assert learning_rate(8, 1.0, 4, 12, "cosine") == pytest.approx(0.5)
+    assert learning_rate(12, 1.0, 4, 12, "cosine") == pytest.approx(0.0)
+    assert learning_rate(11, 1.0, 0, 12, "constant") == 1.0

@@ -30,6 +30,8 @@ def test_dit_base_with_ema_resumes_exactly_and_adapters_train_on_it(tmp_path, ca
     averaged = [v for k, v in resumed["state"].items() if not k.endswith(("loc", "scale"))]
     assert any(not torch.equal(a, b) for a, b in zip(averaged, resumed["train"]["trained"]))
     assert resumed["spec"]["family"] == "dit" and resumed["spec"]["net"]["horizon"] == 16
+    recipe = {k: resumed["train"]["args"][k] for k in ("lr", "weight_decay", "warmup_steps", "lr_schedule")}
+    assert recipe == {"lr": 1e-4, "weight_decay": 1e-3, "warmup_steps": 500, "lr_schedule": "cosine"}
     assert (tmp_path / "base" / "base" / "scalars" / "loss.csv").read_text().count("\n") == 6
     assert isinstance(load_actor(tmp_path / "base" / "final.pt", task=TASK), DiffusionActor)
 

@@ -134,17 +134,13 @@ class LoRALinear(nn.Module):
         return torch.addmm(self.base_layer.weight, self.lora_B[ADAPTER].weight, self.lora_A[ADAPTER].weight,
                            alpha=self.scaling)
 
-    def delta_weight(self) -> torch.Tensor:
-        """``(alpha / r) B A``, ``[out, in]``."""
-        return self.scaling * (self.lora_B[ADAPTER].weight @ self.lora_A[ADAPTER].weight)
-
     def merged(self) -> nn.Linear:
         """A plain linear layer with the update folded in: ``W + (alpha / r) B A`` (a copy)."""
         base = self.base_layer
         layer = nn.Linear(self.in_features, self.out_features, bias=base.bias is not None,
                           device=base.weight.device, dtype=base.weight.dtype)
         with torch.no_grad():
-            layer.weight.copy_(base.weight + self.delta_weight())
+            layer.weight.copy_(self.composed_weight())
             if base.bias is not None:
                 layer.bias.copy_(base.bias)
         return layer.train(self.training).requires_grad_(False)

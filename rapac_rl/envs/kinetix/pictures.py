@@ -55,12 +55,15 @@ def write_expert_episode(demos: str | Path, episode: int, out_dir: str | Path, s
     """Replays one recorded episode into ``<level>_expert.gif`` and ``<level>_expert.png`` (a strip)."""
     data, meta = load_demos(demos)
     level = meta["level"]
-    actions = data["action"][data["episode"].reshape(-1) == episode].numpy()
+    rows = data[data["episode"].reshape(-1) == episode]
+    actions = rows["action"].numpy()
     if not len(actions):
         raise ValueError(f"episode {episode} is not in {demos} (it holds {meta['episodes']} episodes)")
     frames, reward = replay_frames(level, actions, size)
-    if reward != 1.0 and meta["episode_success"][str(episode)]:
-        raise RuntimeError(f"replaying episode {episode} of {level} did not reproduce its success")
+    recorded = float(rows["reward"][-1])
+    if reward != recorded:
+        raise RuntimeError(f"replaying episode {episode} of {level} ended with reward {reward}, "
+                           f"the recording with {recorded}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     gif, strip = out / f"{level}_expert.gif", out / f"{level}_expert.png"

@@ -10,7 +10,7 @@ import torch
 from rapac_rl.envs.kinetix import make_kinetix_env
 from rapac_rl.experts import MPPIExpert, expert_config, run_episode
 from rapac_rl.experts.episodes import episode_seed
-from rapac_rl.experts.evaluate import markdown_table
+from rapac_rl.experts.evaluate import demo_successes, markdown_table
 
 torch.set_num_threads(1)
 
@@ -74,6 +74,24 @@ def test_markdown_table_reports_rate_error_and_count():
     results = {"catapult": {"modes": {"free": {"success": [True, True, False, True]}}}}
     table = markdown_table(results)
     assert "0.750 ± 0.217 (4)" in table
+
+
+def test_table_adds_the_demonstrations_of_the_same_expert(tmp_path):
+    from rapac_rl.data.demos import new_metadata, write_metadata
+
+    config = {"planner": {"samples": 64}, "cost": {}}
+    results = {"catapult": {"config": config, "modes": {"stale4": {"success": [False, True]}}},
+               "trampoline": {"config": config, "modes": {"stale4": {"success": [False]}}}}
+    meta = new_metadata("catapult", seed=0, episodes=3, expert={"name": "mppi", "config": config})
+    meta["episode_success"] = {"0": True, "1": True, "2": False}
+    write_metadata(tmp_path / "catapult", meta)
+    table = markdown_table(results, demos=demo_successes(results, tmp_path))
+    assert "| catapult | 0.500 ± 0.354 (2) | 0.667 ± 0.272 (3) |" in table
+    assert "| trampoline | 0.000 ± 0.000 (1) | - |" in table
+    meta["expert"]["config"] = {"planner": {"samples": 32}, "cost": {}}
+    write_metadata(tmp_path / "catapult", meta)
+    with pytest.raises(SystemExit, match="catapult"):
+        demo_successes(results, tmp_path)
 
 
 def test_via_routes_the_distance_over_an_obstacle():

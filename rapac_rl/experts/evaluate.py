@@ -7,6 +7,10 @@ Example (from a shell):
     python -m rapac_rl.experts.evaluate --levels cartpole_thrust --episodes 200 \\
         --out runs/experts/eval
     python -m rapac_rl.experts.evaluate --out runs/experts/eval --table   # table only
+    python -m rapac_rl.experts.evaluate --out runs/experts/eval --table --demos data/demos
+
+``--demos`` adds a column with each level's recorded demonstrations (``python -m
+rapac_rl.demos``): the same delay-free expert over more episodes.
 """
 
 from __future__ import annotations
@@ -47,22 +51,51 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--horizon", type=int, help="override the planning horizon")
     parser.add_argument("--iterations", type=int, help="override MPPI iterations per call")
     parser.add_argument("--table", action="store_true", help="only print the table of --out")
+    parser.add_argument("--demos", type=Path, metavar="DIR",
+                        help="also tabulate the expert's success in DIR/<level>/ demonstrations")
     return parser.parse_args(argv)
 
 
-def markdown_table(results: dict, modes: list[str] | None = None) -> str:
-    """One row per level: success rate +- standard error (episodes) for every mode."""
+def _rate_cell(successes: list[bool]) -> str:
+    if not successes:
+        return "-"
+    rate = sum(successes) / len(successes)
+    return f"{rate:.3f} ± {standard_error(rate, len(successes)):.3f} ({len(successes)})"
+
+
+def demo_successes(results: dict, folder: Path) -> dict[str, list[bool]]:
+    """Per-episode success of every level's demonstrations under ``folder``.
+
+    A level whose demonstrations were recorded with another expert config than the one in
+    ``results`` is refused: the two columns would not describe the same expert.
+    """
+    from rapac_rl.data.demos import read_metadata
+
+    found = {}
+    for level, entry in results.items():
+        meta = read_metadata(folder / level)
+        if meta is None:
+            continue
+        if meta["expert"]["config"] != entry["config"]:
+            raise SystemExit(f"{folder / level} was recorded with another expert config "
+                             f"than {level}'s in results.json")
+        found[level] = list(meta["episode_success"].values())
+    return found
+
+
+def markdown_table(results: dict, modes: list[str] | None = None,
+                   demos: dict[str, list[bool]] | None = None) -> str:
+    """One row per level: success rate +- standard error (episodes) for every mode.
+
+    ``demos`` (level -> per-episode success of its demonstrations) adds a "demos" column.
+    """
     modes = modes or [m for m in MODES if any(m in r["modes"] for r in results.values())]
-    lines = ["| level | " + " | ".join(modes) + " |", "|---" * (len(modes) + 1) + "|"]
+    columns = modes + (["demos"] if demos is not None else [])
+    lines = ["| level | " + " | ".join(columns) + " |", "|---" * (len(columns) + 1) + "|"]
     for level, r in results.items():
-        cells = []
-        for mode in modes:
-            runs = r["modes"].get(mode, {}).get("success", [])
-            if runs:
-                rate = sum(runs) / len(runs)
-                cells.append(f"{rate:.3f} ± {standard_error(rate, len(runs)):.3f} ({len(runs)})")
-            else:
-                cells.append("-")
+        cells = [_rate_cell(r["modes"].get(mode, {}).get("success", [])) for mode in modes]
+        if demos is not None:
+            cells.append(_rate_cell(demos.get(level, [])))
         lines.append(f"| {level} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -117,7 +150,9 @@ def main(argv: list[str] | None = None) -> None:
         results = json.loads((args.out / "results.json").read_text())
     else:
         results = evaluate(args)
-    print(markdown_table({k: v for k, v in results.items() if k in args.levels or args.table}))
+    results = {k: v for k, v in results.items() if k in args.levels or args.table}
+    demos = demo_successes(results, args.demos) if args.demos else None
+    print(markdown_table(results, demos=demos))
 
 
 if __name__ == "__main__":

@@ -92,11 +92,10 @@ class ExpertConfig:
 _HOVER = (0.0, 0.0, 0.0, 0.0, 0.5, 0.5)
 LEVEL_CONFIGS: dict[str, ExpertConfig] = {
     # both finger pairs closed on the block from the start (entry 0 = +1, entry 3 = -1),
-    # gentler samples; still about 0.7 (the arm's dynamics are chaotic, see the docs)
+    # gentler samples: the block falls onto red within 16-24 steps unless gripped at once
     "grasp_easy": ExpertConfig(PlannerConfig(sigma=0.3, temperature=0.02,
                                              initial_action=(1.0, 0.0, 0.0, -1.0, 0.0, 0.0))),
-    # a medium throw (entry 0 = 0.375) drops the ball on the table's left leg, seen to the
-    # end at horizon 64; still about 0.8 (temperature 0.02 and 0.1 scouted alike)
+    # a medium throw (entry 0 = 0.375) to start from, seen to its end at horizon 64
     "catapult": ExpertConfig(PlannerConfig(horizon=64, sigma=0.25, temperature=0.02,
                                            initial_action=(0.375, 0.0, 0.0, 0.0, 0.0, 0.0))),
     "cartpole_thrust": ExpertConfig(PlannerConfig(initial_action=_HOVER)),

@@ -22,6 +22,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
+from pymunk._chipmunk import lib as chipmunk
 
 from .builder import (MAX_ANGULAR_VELOCITY, MAX_VELOCITY, MOTOR_DECAY, MOTOR_LIMIT_TAPER,
                       PHYSICS_DT, BuiltSpace, ScenePlan, build_space, plan_scene)
@@ -60,16 +61,25 @@ class SceneBatch:
         self.copies: list[BuiltSpace] = [build_space(self.plan, self.contacts[i])
                                          for i in range(num_envs)]
         self.spaces = [c.space for c in self.copies]
+        # pymunk's Space.step wrapper (add/remove queues, post-step callbacks, none of
+        # which these scenes use) costs half as much as the C step itself
+        self._space_handles = [space._space for space in self.spaces]
         self._io = BodyRecords(self.spaces)
         self._records = self._io.records  # [N, R, 6] in pymunk's layout, kept fresh
         self._rows = np.asarray([self._io.row_of(self.spaces[0], b)
                                  for b in self.copies[0].bodies], dtype=np.int64)
         self._motors = _MotorTable(self.plan)
         self._thrusters = [self._thruster_table(c) for c in self.copies]
+        self._motor_handles = [self._motor_table(c) for c in self.copies]
 
     def _thruster_table(self, copy: BuiltSpace) -> list[tuple]:
         return [(copy.bodies[t.body], 4 + t.binding, t.local_impulse, t.local_point)
                 for t in self.plan.thrusters]
+
+    @staticmethod
+    def _motor_table(copy: BuiltSpace) -> list:
+        # the C handles: pymunk's property setters cost as much as the physics step
+        return [motor._constraint for motor in copy.motors]
 
     # -- state -------------------------------------------------------------------------
     def get_state(self, env_ids: Sequence[int] | None = None) -> np.ndarray:
@@ -103,8 +113,10 @@ class SceneBatch:
         for i in ids:
             copy = build_space(self.plan, self.contacts[i])
             self.copies[i], self.spaces[i] = copy, copy.space
+            self._space_handles[i] = copy.space._space
             self._io.replace(i, copy.space)
             self._thrusters[i] = self._thruster_table(copy)
+            self._motor_handles[i] = self._motor_table(copy)
             self.contacts[i] = False
         self._io.read(ids)
 
@@ -121,16 +133,16 @@ class SceneBatch:
         action = np.asarray(action, dtype=np.float64)
         actions = action.tolist()
         reward = np.full(self.num_envs, -np.inf)
-        spaces = self.spaces
+        space_step = chipmunk.cpSpaceStep
         for substep in range(substeps):
             if self._motors:
                 self._drive_motors(action)
-            for space, thrusters, act in zip(spaces, self._thrusters, actions):
+            for space, thrusters, act in zip(self._space_handles, self._thrusters, actions):
                 for body, entry, impulse, point in thrusters:
                     a = act[entry]
                     if a:
                         body.apply_impulse_at_local_point((impulse[0] * a, impulse[1] * a), point)
-                space.step(PHYSICS_DT)
+                space_step(space, PHYSICS_DT)
             if self._motors or substep == substeps - 1:  # motors need fresh spins
                 self._io.read()
                 self._clip_velocities()
@@ -142,10 +154,11 @@ class SceneBatch:
     def _drive_motors(self, action: np.ndarray) -> None:
         """Sets every copy's motor constraints from the Kinetix law at the current spins."""
         rate, max_force = self._motors.drive(self._records[:, self._rows], action)
-        for copy, rates, forces in zip(self.copies, rate.tolist(), max_force.tolist()):
-            for motor, r, f in zip(copy.motors, rates, forces):
-                motor.rate = r
-                motor.max_force = f
+        set_rate, set_max_force = chipmunk.cpSimpleMotorSetRate, chipmunk.cpConstraintSetMaxForce
+        for handles, rates, forces in zip(self._motor_handles, rate.tolist(), max_force.tolist()):
+            for handle, r, f in zip(handles, rates, forces):
+                set_rate(handle, r)
+                set_max_force(handle, f)
 
     def _clip_velocities(self) -> None:
         """Kinetix's velocity limits, written back only into the copies that exceed them."""

@@ -70,6 +70,27 @@ def test_stale_execution_replans_every_interval():
         run_episode(env, expert, seed=0, delay=5, interval=4)
 
 
+def test_open_loop_mode_runs_each_plan_from_its_start():
+    from rapac_rl.experts.evaluate import MODES
+
+    env, expert = small_expert("cartpole_thrust", samples=8, horizon=16)
+    plans = []
+
+    def numbered_plan(*args, **kwargs):
+        chunk = np.zeros((16, 6))
+        chunk[:, 4] = 0.1 * (len(plans) + 1) + 0.01 * np.arange(16)
+        plans.append(kwargs.get("shift"))
+        return chunk
+
+    expert.plan = numbered_plan
+    delay, interval, committed = MODES["open4"]
+    episode = run_episode(env, expert, seed=0, delay=delay, interval=interval,
+                          committed=committed, record=True, max_steps=12)
+    assert plans == [0, 4, 4]
+    expected = [0.1 * (t // 4 + 1) + 0.01 * (t % 4) for t in range(12)]
+    np.testing.assert_allclose(episode.records["planned_action"][:, 4], expected, rtol=1e-6)
+
+
 def test_markdown_table_reports_rate_error_and_count():
     results = {"catapult": {"modes": {"free": {"success": [True, True, False, True]}}}}
     table = markdown_table(results)

@@ -25,6 +25,7 @@ from rapac_rl.results import standard_error, write_json_atomic
 # (delay d, request interval s, planner knows its committed actions)
 MODES: dict[str, tuple[int, int, bool]] = {
     "free": (0, 1, False),
+    "open4": (0, 4, False),
     "stale4": (4, 4, False),
     "stale4_aware": (4, 4, True),
 }
@@ -41,9 +42,11 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         description="Success rate of the MPPI expert per Kinetix level and execution mode.")
     parser.add_argument("--levels", nargs="+", default=list(ALL_LEVELS), metavar="LEVEL")
     parser.add_argument("--modes", nargs="+", default=["free", "stale4"], choices=list(MODES),
-                        help="free: re-plan every step; stale4: re-plan every 4 steps from "
-                             "a state 4 steps old (request alignment); stale4_aware: same, "
-                             "planning through the 4 committed actions")
+                        help="free: re-plan every step; open4: re-plan every 4 steps from "
+                             "the current state, 4 steps open loop (a K = 4 chunk policy at "
+                             "d = 0); stale4: re-plan every 4 steps from a state 4 steps old "
+                             "(request alignment); stale4_aware: same, planning through the "
+                             "4 committed actions")
     parser.add_argument("--episodes", type=int, default=200)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, required=True, help="folder for results.json")

@@ -52,6 +52,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--task", required=True, help="env name, e.g. kinetix/cartpole_thrust")
     parser.add_argument("--demos", required=True,
                         help="demonstration folder (python -m rapac_rl.demos) or robomimic-layout HDF5 file")
+    parser.add_argument("--action-key", default="action", choices=("action", "planned_action"),
+                        help="the demonstrations' actions to clone: action (executed, after the recording's "
+                        "action noise and clipping) or planned_action (Kinetix: the expert's, before the noise); "
+                        "default: action")
     parser.add_argument("--filter-key", help="HDF5 demos: train on mask/<key> only (e.g. train); default: all demos")
     parser.add_argument("--out", required=True, help="output folder (checkpoints, logs)")
     parser.add_argument("--base", help="base checkpoint (rapac, a2c2)")
@@ -178,7 +182,7 @@ def run(args) -> None:
     from torchrl.record.loggers import get_logger
     from tqdm.auto import tqdm
 
-    from rapac_rl.data.task_demos import load_task_demos
+    from rapac_rl.data.task_demos import load_task_demos, with_actions
     from rapac_rl.policies.checkpoint import read_checkpoint, save_checkpoint
     from rapac_rl.policies.ema import EMA
 
@@ -189,6 +193,10 @@ def run(args) -> None:
     if (demos_task or args.task) != args.task:
         raise SystemExit(f"error: --demos {args.demos} holds demonstrations of {demos_task!r}, "
                          f"not of --task {args.task!r}")
+    try:
+        demos = with_actions(demos, args.action_key)
+    except ValueError as error:
+        raise SystemExit(f"error: --demos {args.demos}: {error}") from None
     job = {"base": base_job, "rapac": rapac_job, "a2c2": a2c2_job}[args.kind](args, demos, generator)
     optimizer = torch.optim.AdamW(job.params, lr=args.lr, weight_decay=args.weight_decay)
     ema = EMA(job.params) if args.ema else None

@@ -5,8 +5,10 @@ import sys
 
 import pytest
 import torch
+from tensordict import TensorDict
 
 from rapac_rl.baselines import A2C2Actor
+from rapac_rl.data.task_demos import with_actions
 from rapac_rl.policies import FlowActor, RAPACActor, load_actor, read_checkpoint
 from rapac_rl.train import main
 from synthetic_demos import write_synthetic_demos
@@ -48,6 +50,18 @@ def test_train_resume_and_every_kind(tmp_path, capsys):
     assert read_checkpoint(tmp_path / "rapac" / "final.pt")["train"]["step"] == 5
     assert main(["a2c2", *common(demos, tmp_path / "a2c2", 3, "--base", base)]) == 0
     assert isinstance(load_actor(tmp_path / "a2c2" / "final.pt"), A2C2Actor)
+
+
+def test_action_key_chooses_the_cloned_actions(tmp_path):
+    demos = write_synthetic_demos(tmp_path / "demos", episodes=4, planned_offset=0.25)
+    fitted = {}
+    for key in ("action", "planned_action"):
+        assert main(["base", *common(demos, tmp_path / key, 1, "--action-key", key)]) == 0
+        fitted[key] = read_checkpoint(tmp_path / key / "final.pt")["state"]["action_norm.loc"]
+    assert torch.allclose(fitted["planned_action"] - fitted["action"], torch.full((6,), 0.25))
+    executed_only = TensorDict(observation=torch.zeros(3, 2), action=torch.zeros(3, 6), batch_size=[3])
+    with pytest.raises(ValueError, match="no 'planned_action' entry to train on"):
+        with_actions(executed_only, "planned_action")
 
 
 def test_mismatched_resume_and_demos_are_refused(tmp_path):

@@ -55,3 +55,25 @@ def load_task_demos(path: str | Path, filter_key: str | None = None) -> tuple[Te
 
     demos, metadata = load_demos(path)
     return demos, metadata.get("env")
+
+
+def with_actions(demos: TensorDict, key: str) -> TensorDict:
+    """``demos`` with its ``action`` entry taken from ``key`` (the steps are shared, not copied).
+
+    Kinetix demonstrations hold both the executed ``action`` (after the recording's action
+    noise and clipping) and the expert's ``planned_action``; a policy can clone either.
+
+    Examples:
+        >>> import torch
+        >>> demos = TensorDict(action=torch.zeros(3, 2), planned_action=torch.ones(3, 2), batch_size=[3])
+        >>> with_actions(demos, "planned_action")["action"].sum().item()
+        6.0
+    """
+    if key == "action":
+        return demos
+    if key not in demos.keys():
+        raise ValueError(f"these demonstrations have no {key!r} entry to train on "
+                         f"(entries: {', '.join(sorted(demos.keys()))})")
+    out = demos.clone(recurse=False)
+    out.set("action", demos.get(key))
+    return out

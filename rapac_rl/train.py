@@ -210,6 +210,10 @@ def run(args) -> None:
         if ("ema" in saved["train"]) != (ema is not None):
             raise SystemExit(f"error: {latest} was trained {'with' if 'ema' in saved['train'] else 'without'} --ema; "
                              "resume it the same way or use another --out")
+        saved_key = saved["train"].get("args", {}).get("action_key", "action")
+        if saved_key != args.action_key:
+            raise SystemExit(f"error: {latest} was trained with --action-key {saved_key}, not {args.action_key}; "
+                             "resume it the same way or use another --out")
         load_state(job, saved["state"])
         if ema is not None:  # the checkpoint's weights are the averages; the trained ones are kept beside them
             ema.load_state_dict(saved["train"]["ema"])

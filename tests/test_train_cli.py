@@ -59,6 +59,8 @@ def test_action_key_chooses_the_cloned_actions(tmp_path):
         assert main(["base", *common(demos, tmp_path / key, 1, "--action-key", key)]) == 0
         fitted[key] = read_checkpoint(tmp_path / key / "final.pt")["state"]["action_norm.loc"]
     assert torch.allclose(fitted["planned_action"] - fitted["action"], torch.full((6,), 0.25))
+    with pytest.raises(SystemExit, match="was trained with --action-key planned_action, not action"):
+        main(["base", *common(demos, tmp_path / "planned_action", 2)])
     executed_only = TensorDict(observation=torch.zeros(3, 2), action=torch.zeros(3, 6), batch_size=[3])
     with pytest.raises(ValueError, match="no 'planned_action' entry to train on"):
         with_actions(executed_only, "planned_action")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import fcntl
 import json
 import math
 import os
@@ -30,14 +31,18 @@ class ResultStore:
     """The records of ``DIR/results.json``, one per (task, method, delay, seed) cell.
 
     Every added record is written at once, so an interrupted sweep resumes by skipping
-    the cells already present.
+    the cells already present. Adding re-reads the file under a lock, so sweeps of
+    different tasks may share one store without losing each other's records.
     """
 
     CELL = ("task", "method", "delay", "seed")
 
     def __init__(self, path: Path):
         self.path = Path(path)
-        self.records: list[dict] = json.loads(self.path.read_text()) if self.path.exists() else []
+        self.records: list[dict] = self._read()
+
+    def _read(self) -> list[dict]:
+        return json.loads(self.path.read_text()) if self.path.exists() else []
 
     def key(self, record: dict) -> tuple:
         return tuple(record[k] for k in self.CELL)
@@ -47,8 +52,11 @@ class ResultStore:
         return any(self.key(r) == wanted for r in self.records)
 
     def add(self, record: dict) -> None:
-        self.records = [r for r in self.records if self.key(r) != self.key(record)] + [record]
-        write_json_atomic(self.path, self.records)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        with open(self.path.with_name(self.path.name + ".lock"), "w") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)
+            self.records = [r for r in self._read() if self.key(r) != self.key(record)] + [record]
+            write_json_atomic(self.path, self.records)
 
 
 def _mean_std(values: list[float]) -> tuple[float, float]:

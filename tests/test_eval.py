@@ -44,6 +44,13 @@ def test_result_store_replaces_a_cell_and_summary_averages_tasks_within_seed(tmp
     assert summary[("a", "m", 0)]["seeds"] == 2
 
 
+def test_two_sweeps_sharing_a_store_keep_each_others_records(tmp_path):
+    first, second = ResultStore(tmp_path / "r.json"), ResultStore(tmp_path / "r.json")
+    first.add({"task": "a", "method": "m", "delay": 0, "seed": 0, "episodes": 10, "success_rate": 1.0})
+    second.add({"task": "b", "method": "m", "delay": 0, "seed": 0, "episodes": 10, "success_rate": 0.0})
+    assert {r["task"] for r in ResultStore(tmp_path / "r.json").records} == {"a", "b"}
+
+
 def test_bad_arguments_fail_clearly(tmp_path):
     with pytest.raises(SystemExit, match="unknown method"):
         run_eval(tmp_path, "--methods", "rapac")

@@ -39,6 +39,10 @@ TASK_DEFAULTS = {
 }
 
 
+DATA_ARGS = {"action_key": "action", "episodes": None}
+"""The arguments that choose the training data, with their defaults: a resumed run must keep them."""
+
+
 def task_defaults(task: str) -> dict:
     """The defaults of ``task``'s family (Kinetix's for families without their own)."""
     return TASK_DEFAULTS.get(task.partition("/")[0], TASK_DEFAULTS["kinetix"])
@@ -56,6 +60,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help="the demonstrations' actions to clone: action (executed, after the recording's "
                         "action noise and clipping) or planned_action (Kinetix: the expert's, before the noise); "
                         "default: action")
+    parser.add_argument("--episodes", type=int,
+                        help="train on the first N demonstration episodes only (a data-size ablation); default: all")
     parser.add_argument("--filter-key", help="HDF5 demos: train on mask/<key> only (e.g. train); default: all demos")
     parser.add_argument("--out", required=True, help="output folder (checkpoints, logs)")
     parser.add_argument("--base", help="base checkpoint (rapac, a2c2)")
@@ -182,7 +188,7 @@ def run(args) -> None:
     from torchrl.record.loggers import get_logger
     from tqdm.auto import tqdm
 
-    from rapac_rl.data.task_demos import load_task_demos, with_actions
+    from rapac_rl.data.task_demos import first_episodes, load_task_demos, with_actions
     from rapac_rl.policies.checkpoint import read_checkpoint, save_checkpoint
     from rapac_rl.policies.ema import EMA
 
@@ -195,6 +201,8 @@ def run(args) -> None:
                          f"not of --task {args.task!r}")
     try:
         demos = with_actions(demos, args.action_key)
+        if args.episodes is not None:
+            demos = first_episodes(demos, args.episodes)
     except ValueError as error:
         raise SystemExit(f"error: --demos {args.demos}: {error}") from None
     job = {"base": base_job, "rapac": rapac_job, "a2c2": a2c2_job}[args.kind](args, demos, generator)
@@ -210,10 +218,12 @@ def run(args) -> None:
         if ("ema" in saved["train"]) != (ema is not None):
             raise SystemExit(f"error: {latest} was trained {'with' if 'ema' in saved['train'] else 'without'} --ema; "
                              "resume it the same way or use another --out")
-        saved_key = saved["train"].get("args", {}).get("action_key", "action")
-        if saved_key != args.action_key:
-            raise SystemExit(f"error: {latest} was trained with --action-key {saved_key}, not {args.action_key}; "
-                             "resume it the same way or use another --out")
+        saved_args = saved["train"].get("args", {})
+        for name, default in DATA_ARGS.items():
+            if saved_args.get(name, default) != getattr(args, name):
+                flag = "--" + name.replace("_", "-")
+                raise SystemExit(f"error: {latest} was trained with {flag} {saved_args.get(name, default)}, "
+                                 f"not {getattr(args, name)}; resume it the same way or use another --out")
         load_state(job, saved["state"])
         if ema is not None:  # the checkpoint's weights are the averages; the trained ones are kept beside them
             ema.load_state_dict(saved["train"]["ema"])

@@ -8,8 +8,8 @@ import torch
 from tensordict import TensorDict
 
 from rapac_rl.baselines import A2C2Actor
-from rapac_rl.data.task_demos import with_actions
-from rapac_rl.policies import FlowActor, RAPACActor, load_actor, read_checkpoint
+from rapac_rl.data.task_demos import load_task_demos, with_actions
+from rapac_rl.policies import FlowActor, Normalizer, RAPACActor, load_actor, read_checkpoint
 from rapac_rl.train import main
 from synthetic_demos import write_synthetic_demos
 
@@ -64,6 +64,20 @@ def test_action_key_chooses_the_cloned_actions(tmp_path):
     executed_only = TensorDict(observation=torch.zeros(3, 2), action=torch.zeros(3, 6), batch_size=[3])
     with pytest.raises(ValueError, match="no 'planned_action' entry to train on"):
         with_actions(executed_only, "planned_action")
+
+
+def test_episodes_trains_on_the_first_episodes_only(tmp_path):
+    demos = write_synthetic_demos(tmp_path / "demos", episodes=4)
+    assert main(["base", *common(demos, tmp_path / "two", 1, "--episodes", "2")]) == 0
+    assert main(["base", *common(demos, tmp_path / "all", 1)]) == 0
+    two, every = (load_actor(tmp_path / d / "final.pt", task=TASK).policy.obs_norm for d in ("two", "all"))
+    steps, _ = load_task_demos(demos)
+    expected = Normalizer(two.size, two.mode).fit(steps["observation"][steps["episode"] < 2])
+    assert torch.allclose(two.loc, expected.loc) and not torch.allclose(two.loc, every.loc)
+    with pytest.raises(SystemExit, match="was trained with --episodes 2, not None"):
+        main(["base", *common(demos, tmp_path / "two", 2)])
+    with pytest.raises(SystemExit, match="asked for the first 5 episodes, but these demonstrations hold 4"):
+        main(["base", *common(demos, tmp_path / "five", 1, "--episodes", "5")])
 
 
 def test_mismatched_resume_and_demos_are_refused(tmp_path):

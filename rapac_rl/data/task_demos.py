@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import torch
 from tensordict import TensorDict
 
 HDF5_SUFFIXES = (".hdf5", ".h5")
@@ -77,3 +78,19 @@ def with_actions(demos: TensorDict, key: str) -> TensorDict:
     out = demos.clone(recurse=False)
     out.set("action", demos.get(key))
     return out
+
+
+def first_episodes(demos: TensorDict, count: int) -> TensorDict:
+    """The steps of the first ``count`` episodes of ``demos`` (in recording order), e.g. for a data-size ablation.
+
+    Examples:
+        >>> import torch
+        >>> demos = TensorDict(episode=torch.tensor([0, 0, 1, 2, 2]), batch_size=[5])
+        >>> first_episodes(demos, 2)["episode"].tolist()
+        [0, 0, 1]
+    """
+    episodes = demos["episode"]
+    ids = torch.unique_consecutive(episodes)
+    if not 1 <= count <= len(ids):
+        raise ValueError(f"asked for the first {count} episodes, but these demonstrations hold {len(ids)}")
+    return demos[torch.isin(episodes, ids[:count])]

@@ -1,6 +1,6 @@
 """``python -m rapac_rl.eval``: success rate versus inference delay, from delayed rollouts.
 
-Every cell (task, method, delay, seed) runs ``--episodes`` episodes through
+Every cell (task, method, delay, seed, noise scale) runs ``--episodes`` episodes through
 ``DelayedActionChunk`` with torchrl collectors and is appended to ``OUT/results.json`` as
 soon as it finishes; a rerun skips finished cells. A table (mean +- std across seeds, and
 with several tasks their equal-weight mean) is printed and ``OUT/success_vs_delay.png``
@@ -10,6 +10,7 @@ is drawn.
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from pathlib import Path
@@ -72,6 +73,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="steps between requests K (default: 8 on RoboMimic, else 4)")
     parser.add_argument("--action-noise", type=float, default=None,
                         help="std of noise on executed actions (default: the task's, 0.3 on Pendulum, 0.1 on Kinetix as in RTC)")
+    parser.add_argument("--noise-scale", type=float, default=None,
+                        help="learned policies: scale of the sampler's initial noise, 0 for the deterministic "
+                        "chunk (default: the task's, 0 on Kinetix, 1 on RoboMimic)")
     parser.add_argument("--num-envs", type=int, default=25, help="env copies per worker (default: %(default)s)")
     parser.add_argument("--workers", type=int, default=1, help="collector processes; >1 uses MultiSyncCollector (default: %(default)s)")
     parser.add_argument("--threads", type=int, default=1,
@@ -92,6 +96,8 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.episodes < 1:
         raise SystemExit(f"--episodes must be >= 1, got {args.episodes}")
+    if args.noise_scale is not None and not (math.isfinite(args.noise_scale) and args.noise_scale >= 0):
+        raise SystemExit(f"--noise-scale must be a finite number >= 0, got {args.noise_scale}")
     from rapac_rl.methods import default_chunking
 
     chunking = {default_chunking(t) for t in args.task}
@@ -113,6 +119,7 @@ def main(argv: list[str] | None = None) -> int:
         ablation_rows,
         default_action_noise,
         default_methods,
+        default_noise_scale,
         methods_for,
     )
     from rapac_rl.results import (
@@ -143,12 +150,15 @@ def main(argv: list[str] | None = None) -> int:
         tasks[0].replace("/", "_") if len(tasks) == 1 else f"{tasks[0].split('/')[0]}_{len(tasks)}tasks")
     store = ResultStore(out / "results.json")
     cells = [(t, m, d, s) for t in tasks for s in args.seeds for m in names for d in args.delays]
-    todo = [c for c in cells if not store.has(task=c[0], method=c[1], delay=c[2], seed=c[3])]
+    noise_scales = {t: default_noise_scale(t) if args.noise_scale is None else args.noise_scale for t in tasks}
+    todo = [c for c in cells
+            if not store.has(task=c[0], method=c[1], delay=c[2], seed=c[3], noise_scale=noise_scales[c[0]])]
     print(f"{', '.join(tasks)}: {len(cells)} cells, {len(cells) - len(todo)} already in {store.path}")
     for task, name, delay, seed in tqdm(todo, desc="cells"):
         method = available[name]
         noise = default_action_noise(task) if args.action_noise is None else args.action_noise
-        built = method.build(MethodContext(task, seed, args.horizon, args.execute, args.checkpoints))
+        built = method.build(MethodContext(task, seed, args.horizon, args.execute, args.checkpoints,
+                                           noise_scales[task]))
 
         def create_env(task=task, noise=noise, delay=delay, built=built):
             env = make_env(task, num_envs=args.num_envs, action_noise=noise)
@@ -168,12 +178,14 @@ def main(argv: list[str] | None = None) -> int:
                 "mean_return": sum(r.episode_return for r in records) / len(records),
                 "starved_steps": sum(r.starved_steps for r in records),
                 "horizon": args.horizon, "execute": args.execute, "action_noise": noise,
+                "noise_scale": noise_scales[task],
                 "description": method.description, "checkpoint": built.checkpoint,
                 "seconds": round(time.time() - start, 2),
             }
         )
     wanted = [r for r in store.records if r["task"] in tasks and r["method"] in names
-              and r["delay"] in args.delays and r["seed"] in args.seeds]
+              and r["delay"] in args.delays and r["seed"] in args.seeds
+              and store.field(r, "noise_scale") == noise_scales[r["task"]]]
     summary = summarize(wanted)
     print(format_table(summary, args.delays))
     if args.ablation:

@@ -46,6 +46,7 @@ class MethodContext:
     horizon: int
     execute: int
     checkpoints: Path
+    noise_scale: float = 1.0
 
 
 # ---------------------------------------------------------------- Pendulum (scripted)
@@ -96,10 +97,24 @@ def _learned(trained: str, rtc_mask: str | None = None) -> Callable[[MethodConte
             )
         rtc = RTCConfig(execute=ctx.execute, mask=rtc_mask) if rtc_mask else None
         generator = torch.Generator().manual_seed(ctx.seed)
-        actor = load_actor(path, task=ctx.task, rtc=rtc, generator=generator)
+        actor = load_actor(path, task=ctx.task, rtc=rtc, generator=generator, noise_scale=ctx.noise_scale)
+        if trained == "a2c2":
+            _check_a2c2_noise_scale(path, ctx.noise_scale)
         return BuiltMethod(ChunkActor(actor), actor.alignment, str(path), _env_side(actor))
 
     return build
+
+
+def _check_a2c2_noise_scale(path: Path, noise_scale: float) -> None:
+    """Warns where an A2C2 head learned to correct base chunks sampled at another noise scale."""
+    import sys
+
+    from rapac_rl.policies import read_checkpoint
+
+    trained = read_checkpoint(path)["train"].get("args", {}).get("noise_scale", 1.0)
+    if trained != noise_scale:
+        print(f"warning: {path} learned to correct base chunks sampled at noise scale {trained}, "
+              f"now evaluated at {noise_scale}", file=sys.stderr)
 
 
 def _env_side(actor: TensorDictModuleBase) -> Callable[[], Transform] | None:
@@ -149,6 +164,17 @@ def default_action_noise(task: str) -> float:
     if task.startswith("robomimic/"):
         return 0.0
     return 0.3 if task == "gym/Pendulum-v1" else 0.1
+
+
+def default_noise_scale(task: str) -> float:
+    """The scale of a learned policy's initial sampling noise a task is evaluated with unless told otherwise.
+
+    Kinetix: 0, the flow policy's deterministic chunk. Its MPPI demonstrations vary from one
+    plan to the next, so chunks sampled at scale 1 are that varied too, and the
+    behaviour-cloned base fails several levels that it solves at scale 0 (docs/results/kinetix.md,
+    "Sampling noise").
+    """
+    return 0.0 if task.startswith("kinetix/") else 1.0
 
 
 def methods_for(task: str) -> dict[str, Method]:

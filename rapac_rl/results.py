@@ -28,14 +28,16 @@ def write_json_atomic(path: Path, data) -> None:
 
 
 class ResultStore:
-    """The records of ``DIR/results.json``, one per (task, method, delay, seed) cell.
+    """The records of ``DIR/results.json``, one per (task, method, delay, seed, noise scale) cell.
 
     Every added record is written at once, so an interrupted sweep resumes by skipping
     the cells already present. Adding re-reads the file under a lock, so sweeps of
     different tasks may share one store without losing each other's records.
     """
 
-    CELL = ("task", "method", "delay", "seed")
+    CELL = ("task", "method", "delay", "seed", "noise_scale")
+    DEFAULTS = {"noise_scale": 1.0}
+    """Entries of the cell that records written before they existed lack, with the value they had."""
 
     def __init__(self, path: Path):
         self.path = Path(path)
@@ -44,11 +46,15 @@ class ResultStore:
     def _read(self) -> list[dict]:
         return json.loads(self.path.read_text()) if self.path.exists() else []
 
+    def field(self, record: dict, name: str):
+        """``record[name]``, or for a record written before that entry existed, the value it had."""
+        return record[name] if name in record else self.DEFAULTS[name]
+
     def key(self, record: dict) -> tuple:
-        return tuple(record[k] for k in self.CELL)
+        return tuple(self.field(record, k) for k in self.CELL)
 
     def has(self, **cell) -> bool:
-        wanted = tuple(cell[k] for k in self.CELL)
+        wanted = self.key(cell)
         return any(self.key(r) == wanted for r in self.records)
 
     def add(self, record: dict) -> None:

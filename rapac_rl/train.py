@@ -39,8 +39,10 @@ TASK_DEFAULTS = {
 }
 
 
-DATA_ARGS = {"action_key": "action", "episodes": None}
-"""The arguments that choose the training data, with their defaults: a resumed run must keep them."""
+def data_args(kind: str) -> dict:
+    """The arguments that choose ``kind``'s training data, with the values of runs saved before
+    they existed: a resumed run must keep them."""
+    return {"action_key": "action", "episodes": None} | ({"noise_scale": 1.0} if kind == "a2c2" else {})
 
 
 def task_defaults(task: str) -> dict:
@@ -62,6 +64,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "default: action")
     parser.add_argument("--episodes", type=int,
                         help="train on the first N demonstration episodes only (a data-size ablation); default: all")
+    parser.add_argument("--noise-scale", type=float,
+                        help="a2c2: scale of the base's initial noise in the chunks the head learns to correct; "
+                        "train at the scale it will be evaluated at (default: the task's, as python -m "
+                        "rapac_rl.eval uses: 0 on Kinetix, 1 on RoboMimic)")
     parser.add_argument("--filter-key", help="HDF5 demos: train on mask/<key> only (e.g. train); default: all demos")
     parser.add_argument("--out", required=True, help="output folder (checkpoints, logs)")
     parser.add_argument("--base", help="base checkpoint (rapac, a2c2)")
@@ -113,6 +119,17 @@ def main(argv: list[str] | None = None) -> int:
     if args.kind != "base" and args.base is None:
         print(f"error: {args.kind} training needs --base (a base checkpoint)", file=sys.stderr)
         return 2
+    if args.noise_scale is not None and args.kind != "a2c2":
+        print(f"error: --noise-scale applies to a2c2 training (the base chunks its head corrects); "
+              f"{args.kind} training samples no chunks", file=sys.stderr)
+        return 2
+    if args.kind == "a2c2":
+        from rapac_rl.methods import default_noise_scale
+
+        args.noise_scale = default_noise_scale(args.task) if args.noise_scale is None else args.noise_scale
+        if not (math.isfinite(args.noise_scale) and args.noise_scale >= 0):
+            print(f"error: --noise-scale must be a finite number >= 0, got {args.noise_scale}", file=sys.stderr)
+            return 2
     run(args)
     return 0
 
@@ -171,11 +188,11 @@ def a2c2_job(args, demos, generator) -> Job:
     policy = load_policy(args.base, task=args.task)
     c = policy.config
     actor = A2C2Actor(policy, A2C2Head(A2C2Config(obs_dim=c.obs_dim, action_dim=c.action_dim, horizon=c.horizon)))
-    samples = a2c2_samples(demos, policy, generator)
+    samples = a2c2_samples(demos, policy, generator, noise_scale=args.noise_scale)
     buffer = ReplayBuffer(storage=LazyTensorStorage(samples.shape[0]), batch_size=args.batch_size, generator=generator)
     buffer.extend(samples)
     print(f"a2c2: head of {sum(p.numel() for p in actor.head.parameters()):,} parameters, "
-          f"{samples.shape[0]:,} per-step samples from base chunks on the demos")
+          f"{samples.shape[0]:,} per-step samples from base chunks (noise scale {args.noise_scale}) on the demos")
     return Job(actor.head, list(actor.head.parameters()), buffer, actor.loss,
                actor.head.config.to_dict(), actor.head.state_dict, base=args.base)
 
@@ -219,7 +236,7 @@ def run(args) -> None:
             raise SystemExit(f"error: {latest} was trained {'with' if 'ema' in saved['train'] else 'without'} --ema; "
                              "resume it the same way or use another --out")
         saved_args = saved["train"].get("args", {})
-        for name, default in DATA_ARGS.items():
+        for name, default in data_args(args.kind).items():
             if saved_args.get(name, default) != getattr(args, name):
                 flag = "--" + name.replace("_", "-")
                 raise SystemExit(f"error: {latest} was trained with {flag} {saved_args.get(name, default)}, "

@@ -1,5 +1,6 @@
 """The flow base policy: normalizer, mixer, flow-matching loss, Euler sampling and its actor."""
 
+import pytest
 import torch
 from tensordict import TensorDict
 
@@ -77,3 +78,21 @@ def test_actor_writes_denormalized_chunks_and_noise_is_controllable():
     request = torch.tensor([[True], [False], [True], [False]])
     out = ChunkActor(FlowActor(policy, noise_key="noise"))(td.clone().set("request", request))
     assert out["action_chunk"].shape == (4, 8, ACTION_DIM) and torch.all(out["action_chunk"][1] == 0)
+
+
+def test_noise_scale_samples_from_scaled_noise_and_zero_is_deterministic():
+    policy = tiny_policy()
+    for p in policy.net.out_proj.parameters():
+        torch.nn.init.normal_(p)
+    obs = TensorDict(observation=torch.randn(4, OBS_DIM), batch_size=[4])
+    drawn = torch.randn((4, 8, ACTION_DIM), generator=torch.Generator().manual_seed(3))
+    given = FlowActor(policy, noise_key="noise")(obs.clone().set("noise", 0.5 * drawn))["action_chunk"]
+    half = FlowActor(policy, generator=torch.Generator().manual_seed(3), noise_scale=0.5)(obs.clone())["action_chunk"]
+    assert torch.allclose(half, given)
+    zero = [FlowActor(policy, generator=torch.Generator().manual_seed(s), noise_scale=0.0)(obs.clone())["action_chunk"]
+            for s in (1, 2)]
+    assert torch.equal(zero[0], zero[1]) and not torch.allclose(zero[0], half)
+    for bad in (-0.5, float("nan")):
+        with pytest.raises(ValueError, match=f"noise_scale must be a finite number >= 0, got {bad}"):
+            FlowActor(policy, noise_scale=bad)
+

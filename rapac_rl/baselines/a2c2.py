@@ -151,6 +151,7 @@ def a2c2_samples(
     policy: ChunkGenerator,
     generator: torch.Generator | None = None,
     batch_size: int = 1024,
+    noise_scale: float = 1.0,
 ) -> TensorDict:
     """Per-step training samples for the head, with base chunks sampled on demo observations.
 
@@ -160,6 +161,8 @@ def a2c2_samples(
     is in the same episode gives one sample:
     ``"observation"`` = normalized ``o_{t+k}``, ``"base_action"`` = the chunk's entry ``k``
     (normalized), ``"index"`` = ``k`` ``[1]``, ``"target"`` = normalized ``a_{t+k}`` minus it.
+    ``noise_scale`` scales the base's initial noise, as the actor the head corrects at
+    evaluation does (:class:`~rapac_rl.policies.GeneratorActor`).
 
     Examples:
         >>> import torch
@@ -180,7 +183,7 @@ def a2c2_samples(
     actions = policy.action_norm.normalize(padded.get("action"))
     chunks = []
     for part in starts.split(batch_size):
-        noise = torch.randn((part.numel(), horizon, policy.config.action_dim), generator=generator)
+        noise = noise_scale * torch.randn((part.numel(), horizon, policy.config.action_dim), generator=generator)
         chunks.append(policy.sample(condition[part], noise, generator=generator))
     chunk = torch.cat(chunks)
     steps = starts.unsqueeze(-1) + torch.arange(horizon)

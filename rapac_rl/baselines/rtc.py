@@ -162,9 +162,10 @@ class RTCActor(GeneratorActor):
         delay_key: NestedKey = ("pending", "delay"),
         noise_key: NestedKey | None = None,
         generator: torch.Generator | None = None,
+        noise_scale: float = 1.0,
     ):
         super().__init__(policy, observation_key=observation_key, chunk_key=chunk_key,
-                         noise_key=noise_key, generator=generator)
+                         noise_key=noise_key, generator=generator, noise_scale=noise_scale)
         self.config = config
         root = (queue_key,) if isinstance(queue_key, str) else tuple(queue_key)
         self.queue_keys = (root + ("actions",), root + ("mask",))

@@ -174,6 +174,7 @@ def load_actor(
     rtc=None,
     noise_key=None,
     generator: torch.Generator | None = None,
+    noise_scale: float = 1.0,
 ) -> GeneratorActor:
     """Rebuilds the actor a checkpoint was trained as, in eval mode.
 
@@ -194,10 +195,10 @@ def load_actor(
         base: for adapters, load onto this base file instead of the recorded one (it must
             be the same base: same hash).
         rtc: an :class:`~rapac_rl.baselines.RTCConfig` (base checkpoints only).
-        noise_key, generator: as :class:`~rapac_rl.policies.GeneratorActor`.
+        noise_key, generator, noise_scale: as :class:`~rapac_rl.policies.GeneratorActor`.
     """
     data = read_checkpoint(path, task=task)
-    kind, keys = data["kind"], {"noise_key": noise_key, "generator": generator}
+    kind, keys = data["kind"], {"noise_key": noise_key, "generator": generator, "noise_scale": noise_scale}
     if rtc is not None and kind != "base":
         raise CheckpointError(f"RTC guides a base policy; {path} is a {kind!r} checkpoint")
     if kind == "base":

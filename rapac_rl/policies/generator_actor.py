@@ -9,6 +9,7 @@ output back to ``sample`` / ``loss`` as ``condition``.
 
 from __future__ import annotations
 
+import math
 from typing import Any, Protocol
 
 import torch
@@ -53,6 +54,13 @@ class ChunkGenerator(Protocol):
     def spec(self) -> dict: ...
 
 
+def check_noise_scale(noise_scale: float) -> float:
+    """``noise_scale`` if it is a finite number >= 0; a ValueError naming it otherwise."""
+    if not (math.isfinite(noise_scale) and noise_scale >= 0):
+        raise ValueError(f"noise_scale must be a finite number >= 0, got {noise_scale}")
+    return float(noise_scale)
+
+
 def default_observation_key(policy: ChunkGenerator) -> str:
     """``"observation"`` for a single-frame generator, :data:`HISTORY_KEY` for one with a history."""
     return "observation" if policy.obs_horizon == 1 else HISTORY_KEY
@@ -72,7 +80,10 @@ class GeneratorActor(TensorDictModuleBase):
         observation_key: where the observation is read (default: :func:`default_observation_key`).
         chunk_key: where the chunk is written.
         noise_key: if set, the initial noise ``[*B, H, A]`` is read from this key (for exact
-            comparisons); otherwise it is drawn with ``generator``.
+            comparisons, used as given); otherwise it is drawn with ``generator``.
+        noise_scale: the drawn initial noise is ``noise_scale * N(0, I)``: 1 samples the
+            learned chunk distribution, smaller values sample closer to its mode and 0 makes a
+            flow or DDIM sampler deterministic (a DDPM sampler's per-step noise is not scaled).
         generator: the noise generator (the global one if None); a DDPM sampler also draws
             its per-step noise from it.
 
@@ -95,11 +106,13 @@ class GeneratorActor(TensorDictModuleBase):
         chunk_key: NestedKey = "action_chunk",
         noise_key: NestedKey | None = None,
         generator: torch.Generator | None = None,
+        noise_scale: float = 1.0,
     ):
         super().__init__()
         self.policy = policy
         self.observation_key = default_observation_key(policy) if observation_key is None else observation_key
         self.noise_key, self.generator = noise_key, generator
+        self.noise_scale = check_noise_scale(noise_scale)
         self.in_keys = [self.observation_key] + ([noise_key] if noise_key is not None else [])
         self.out_keys = [chunk_key]
 
@@ -109,7 +122,7 @@ class GeneratorActor(TensorDictModuleBase):
             return tensordict.get(self.noise_key)
         c = self.policy.config
         shape = (*tensordict.shape, c.horizon, c.action_dim)
-        return torch.randn(shape, generator=self.generator, device=tensordict.device)
+        return self.noise_scale * torch.randn(shape, generator=self.generator, device=tensordict.device)
 
     def generate(self, obs: torch.Tensor, noise: torch.Tensor, tensordict: TensorDictBase) -> torch.Tensor:
         """A normalized chunk from normalized observations and noise (subclasses add conditioning)."""

@@ -125,9 +125,10 @@ class RAPACActor(GeneratorActor):
         pending_key: NestedKey = "pending",
         noise_key: NestedKey | None = None,
         generator: torch.Generator | None = None,
+        noise_scale: float = 1.0,
     ):
         super().__init__(policy, observation_key=observation_key, chunk_key=chunk_key,
-                         noise_key=noise_key, generator=generator)
+                         noise_key=noise_key, generator=generator, noise_scale=noise_scale)
         if config.lora.targets is None:
             config = replace(config, lora=replace(config.lora, targets=tuple(policy.lora_targets)))
         self.config = config

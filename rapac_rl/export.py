@@ -4,8 +4,8 @@
 
 copies ``SOURCE/<task>/seed<s>/<trained>/final.pt`` to the same place under ``DEST`` for
 every trained method found, dropping the optimizer and RNG state (a third of the size
-of a final checkpoint, and not needed to evaluate). Weights, specs and the adapters'
-base references are kept, so ``python -m rapac_rl.eval --checkpoints DEST`` loads them
+of a final checkpoint, and not needed to evaluate). Weights, specs, the training
+command's arguments and the adapters' base references are kept, so ``python -m rapac_rl.eval --checkpoints DEST`` loads them
 and adapters still refuse any other base.
 """
 
@@ -19,11 +19,13 @@ TRAINED = ("base", "rapac", "rapac-lora", "rapac-target", "a2c2")
 
 
 def export_checkpoint(source: str | Path, dest: str | Path) -> Path:
-    """Writes ``source`` without its ``train`` entry to ``dest`` (atomically); returns ``dest``."""
+    """Writes ``source`` with only the arguments of its ``train`` entry to ``dest`` (atomically); returns ``dest``."""
     from rapac_rl.policies.checkpoint import read_checkpoint, write_checkpoint_data
 
     data = read_checkpoint(source)
-    data.pop("train", None)
+    train = data.pop("train", {})
+    if "args" in train:
+        data["train"] = {"args": train["args"]}
     return write_checkpoint_data(data, dest)
 
 

@@ -111,7 +111,7 @@ def _check_a2c2_noise_scale(path: Path, noise_scale: float) -> None:
 
     from rapac_rl.policies import read_checkpoint
 
-    trained = read_checkpoint(path)["train"].get("args", {}).get("noise_scale", 1.0)
+    trained = read_checkpoint(path).get("train", {}).get("args", {}).get("noise_scale", 1.0)
     if trained != noise_scale:
         print(f"warning: {path} learned to correct base chunks sampled at noise scale {trained}, "
               f"now evaluated at {noise_scale}", file=sys.stderr)

@@ -124,12 +124,14 @@ def test_exported_checkpoints_drop_training_state_and_still_evaluate(checkpoints
     assert export(["--task", TASK, "--source", str(checkpoints), "--dest", str(tmp_path / "shipped")]) == 0
     seed_dir = tmp_path / "shipped" / TASK.replace("/", "_") / "seed0"
     assert sorted(p.name for p in seed_dir.iterdir()) == ["a2c2", "base", "rapac", "rapac-lora", "rapac-target"]
-    for trained in ("base", "rapac"):
+    for trained in ("base", "rapac", "a2c2"):
         data = read_checkpoint(seed_dir / trained / "final.pt")
-        assert "train" not in data and "train" in read_checkpoint(checkpoints / TASK.replace("/", "_") / "seed0" / trained / "final.pt")
+        full = read_checkpoint(checkpoints / TASK.replace("/", "_") / "seed0" / trained / "final.pt")
+        assert data["train"] == {"args": full["train"]["args"]} and "optimizer" in full["train"]
     rapac = load_actor(seed_dir / "rapac" / "final.pt", task=TASK)
     assert rapac.checkpoint == str(seed_dir / "rapac" / "final.pt")
-    assert evaluate(["--task", TASK, "--methods", "rapac", "--delays", "2", "--episodes", "2", "--num-envs", "2",
+    assert evaluate(["--task", TASK, "--methods", "rapac,a2c2", "--delays", "2", "--episodes", "2", "--num-envs", "2",
                      "--checkpoints", str(tmp_path / "shipped"), "--out", str(tmp_path / "eval")]) == 0
+    assert "warning" not in capsys.readouterr().err  # the exported A2C2 head keeps its training noise scale
     with pytest.raises(SystemExit, match="no final.pt"):
         export(["--task", TASK, "--seeds", "5", "--source", str(checkpoints), "--dest", str(tmp_path / "x")])

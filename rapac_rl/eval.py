@@ -10,7 +10,6 @@ is drawn.
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 import time
 from pathlib import Path
@@ -96,8 +95,6 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.episodes < 1:
         raise SystemExit(f"--episodes must be >= 1, got {args.episodes}")
-    if args.noise_scale is not None and not (math.isfinite(args.noise_scale) and args.noise_scale >= 0):
-        raise SystemExit(f"--noise-scale must be a finite number >= 0, got {args.noise_scale}")
     from rapac_rl.methods import default_chunking
 
     chunking = {default_chunking(t) for t in args.task}
@@ -122,6 +119,7 @@ def main(argv: list[str] | None = None) -> int:
         default_noise_scale,
         methods_for,
     )
+    from rapac_rl.policies.generator_actor import check_noise_scale
     from rapac_rl.results import (
         ResultStore,
         format_ablation_table,
@@ -132,6 +130,11 @@ def main(argv: list[str] | None = None) -> int:
     from rapac_rl.rollouts import collect_episodes, success_rate
     from rapac_rl.transforms import DelayedActionChunk
 
+    if args.noise_scale is not None:
+        try:
+            check_noise_scale(args.noise_scale)
+        except ValueError as error:
+            raise SystemExit(f"error: --noise-scale: {error}") from None
     torch.set_num_threads(args.threads)
     tasks = args.task
     available = methods_for(tasks[0])

@@ -126,9 +126,13 @@ def main(argv: list[str] | None = None) -> int:
     if args.kind == "a2c2":
         from rapac_rl.methods import default_noise_scale
 
-        args.noise_scale = default_noise_scale(args.task) if args.noise_scale is None else args.noise_scale
-        if not (math.isfinite(args.noise_scale) and args.noise_scale >= 0):
-            print(f"error: --noise-scale must be a finite number >= 0, got {args.noise_scale}", file=sys.stderr)
+        from rapac_rl.policies.generator_actor import check_noise_scale
+
+        try:
+            args.noise_scale = check_noise_scale(default_noise_scale(args.task) if args.noise_scale is None
+                                                 else args.noise_scale)
+        except ValueError as error:
+            print(f"error: --noise-scale: {error}", file=sys.stderr)
             return 2
     run(args)
     return 0

@@ -85,7 +85,7 @@ def test_noise_scale_is_a_cell_of_its_own_and_a2c2_warns_off_its_training_scale(
     records = json.loads((tmp_path / "results.json").read_text())
     assert sorted((r["method"], r["noise_scale"]) for r in records) == [
         ("a2c2", 0.0), ("a2c2", 1.0), ("naive", 0.0), ("naive", 1.0)]
-    with pytest.raises(SystemExit, match="--noise-scale must be a finite number >= 0, got -1.0"):
+    with pytest.raises(SystemExit, match="--noise-scale: noise_scale must be a finite number >= 0, got -1.0"):
         evaluate([*args, "--noise-scale", "-1"])
 
 

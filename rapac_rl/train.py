@@ -125,7 +125,6 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     if args.kind == "a2c2":
         from rapac_rl.methods import default_noise_scale
-
         from rapac_rl.policies.generator_actor import check_noise_scale
 
         try:

@@ -99,21 +99,19 @@ def _learned(trained: str, rtc_mask: str | None = None) -> Callable[[MethodConte
         generator = torch.Generator().manual_seed(ctx.seed)
         actor = load_actor(path, task=ctx.task, rtc=rtc, generator=generator, noise_scale=ctx.noise_scale)
         if trained == "a2c2":
-            _check_a2c2_noise_scale(path, ctx.noise_scale)
+            _check_a2c2_noise_scale(actor, ctx.noise_scale)
         return BuiltMethod(ChunkActor(actor), actor.alignment, str(path), _env_side(actor))
 
     return build
 
 
-def _check_a2c2_noise_scale(path: Path, noise_scale: float) -> None:
+def _check_a2c2_noise_scale(actor: TensorDictModuleBase, noise_scale: float) -> None:
     """Warns where an A2C2 head learned to correct base chunks sampled at another noise scale."""
     import sys
 
-    from rapac_rl.policies import read_checkpoint
-
-    trained = read_checkpoint(path).get("train", {}).get("args", {}).get("noise_scale", 1.0)
+    trained = actor.train_args.get("noise_scale", 1.0)
     if trained != noise_scale:
-        print(f"warning: {path} learned to correct base chunks sampled at noise scale {trained}, "
+        print(f"warning: {actor.checkpoint} learned to correct base chunks sampled at noise scale {trained}, "
               f"now evaluated at {noise_scale}", file=sys.stderr)
 
 

@@ -184,8 +184,9 @@ def load_actor(
     - ``rapac``: a :class:`~rapac_rl.policies.RAPACActor` of its variant on its base;
     - ``a2c2``: an :class:`~rapac_rl.baselines.A2C2Actor` (base chunks, plus ``correction()``).
 
-    Every actor has ``alignment`` (how the executor must install its chunks) and
-    ``checkpoint`` (the file). Wrap it in :class:`~rapac_rl.policies.ChunkActor` for rollouts.
+    Every actor has ``alignment`` (how the executor must install its chunks),
+    ``checkpoint`` (the file) and ``train_args`` (the training command's arguments, ``{}``
+    where the file has none). Wrap it in :class:`~rapac_rl.policies.ChunkActor` for rollouts.
 
     Args:
         path: the checkpoint.
@@ -223,4 +224,5 @@ def load_actor(
             head.load_state_dict(data["state"])
             actor = A2C2Actor(policy, head, **keys)
     actor.checkpoint = str(path)
+    actor.train_args = data.get("train", {}).get("args", {})
     return actor.eval().requires_grad_(False)

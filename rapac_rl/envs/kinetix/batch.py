@@ -73,7 +73,8 @@ class SceneBatch:
         self._motor_handles = [self._motor_table(c) for c in self.copies]
 
     def _thruster_table(self, copy: BuiltSpace) -> list[tuple]:
-        return [(copy.bodies[t.body], 4 + t.binding, t.local_impulse, t.local_point)
+        # C body handles, as for the motors: pymunk's wrapper costs a fifth of a thruster step
+        return [(copy.bodies[t.body]._body, 4 + t.binding, t.local_impulse, tuple(t.local_point))
                 for t in self.plan.thrusters]
 
     @staticmethod
@@ -133,7 +134,7 @@ class SceneBatch:
         action = np.asarray(action, dtype=np.float64)
         actions = action.tolist()
         reward = np.full(self.num_envs, -np.inf)
-        space_step = chipmunk.cpSpaceStep
+        space_step, apply_impulse = chipmunk.cpSpaceStep, chipmunk.cpBodyApplyImpulseAtLocalPoint
         for substep in range(substeps):
             if self._motors:
                 self._drive_motors(action)
@@ -141,7 +142,7 @@ class SceneBatch:
                 for body, entry, impulse, point in thrusters:
                     a = act[entry]
                     if a:
-                        body.apply_impulse_at_local_point((impulse[0] * a, impulse[1] * a), point)
+                        apply_impulse(body, (impulse[0] * a, impulse[1] * a), point)
                 space_step(space, PHYSICS_DT)
             if self._motors or substep == substeps - 1:  # motors need fresh spins
                 self._io.read()

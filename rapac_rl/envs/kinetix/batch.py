@@ -73,7 +73,7 @@ class SceneBatch:
         self._motor_handles = [self._motor_table(c) for c in self.copies]
 
     def _thruster_table(self, copy: BuiltSpace) -> list[tuple]:
-        # C body handles, as for the motors: pymunk's wrapper costs a fifth of a thruster step
+        # C body handles, as for the motors: pymunk's wrapper cost about a tenth of a thruster level's step
         return [(copy.bodies[t.body]._body, 4 + t.binding, t.local_impulse, tuple(t.local_point))
                 for t in self.plan.thrusters]
 

@@ -7,6 +7,17 @@ atomically after every chunk and lists the finished episodes, so running the sam
 again after an interruption continues with the next unfinished episodes, with the same
 per-episode seeds. Load the result with :func:`rapac_rl.data.load_demos`. The format is
 described in :mod:`rapac_rl.data.demos`.
+
+The expert costs minutes to hours per level, so a finished folder can be kept as an
+action record (:mod:`rapac_rl.data.demo_records`, about 24 bytes per step) and rebuilt
+from it in seconds, bit for bit, with every episode's length and outcome checked:
+
+    python -m rapac_rl.demos kinetix/trampoline --episodes 200 --out data/demos/trampoline \
+        --save-record demo_records/kinetix/trampoline.npz
+    python -m rapac_rl.demos kinetix/trampoline --out data/demos/trampoline \
+        --from-record demo_records/kinetix/trampoline.npz
+
+Episodes the record lacks (``--episodes`` above its count) are recorded by the expert.
 """
 
 from __future__ import annotations
@@ -20,7 +31,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         prog="python -m rapac_rl.demos",
         description="Record delay-free MPPI expert episodes of a Kinetix level (resumable).")
     parser.add_argument("env", help="kinetix/<level>, e.g. kinetix/cartpole_thrust")
-    parser.add_argument("--episodes", type=int, default=500, help="episodes in all (default 500)")
+    parser.add_argument("--episodes", type=int, help="episodes in all (default 500, or the "
+                        "record's count with --from-record)")
     parser.add_argument("--out", type=Path, required=True, help="output folder")
     parser.add_argument("--seed", type=int, default=0, help="run seed; episode e uses "
                         "episode_seed(seed, e) for the action noise and the planner")
@@ -28,6 +40,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--chunk", type=int, default=10, help="episodes per stored chunk")
     parser.add_argument("--samples", type=int, help="override the planner's sample count")
     parser.add_argument("--horizon", type=int, help="override the planning horizon")
+    parser.add_argument("--from-record", type=Path, metavar="NPZ", help="replay the episodes "
+                        "of this action record instead of planning them")
+    parser.add_argument("--save-record", type=Path, metavar="NPZ", help="afterwards, write the "
+                        "folder's action record here")
     return parser.parse_args(argv)
 
 
@@ -39,23 +55,43 @@ def _level(env_name: str) -> str:
 
 
 def record_episodes(level: str, overrides: dict, seed: int, episodes: list[int],
-                    progress=None) -> dict[int, dict]:
-    """Runs the expert on ``episodes`` (ids) of ``level``; returns id -> per-step records."""
+                    progress=None, replay: dict | None = None) -> dict[int, dict]:
+    """Runs the expert on ``episodes`` (ids) of ``level``; returns id -> per-step records.
+
+    Episodes in ``replay`` (id -> planned actions [steps, 6]) are replayed, not planned.
+    """
     import torch
 
+    from rapac_rl.data.demo_records import RecordedActions
     from rapac_rl.envs.kinetix import make_kinetix_env
     from rapac_rl.experts import MPPIExpert, expert_config
     from rapac_rl.experts.episodes import episode_seed, run_episode
 
     torch.set_num_threads(1)
+    replay = replay or {}
     env = make_kinetix_env(level, num_envs=1)
-    expert = MPPIExpert(env, expert_config(level, **overrides))
+    expert = None
     out = {}
     for episode in episodes:
-        out[episode] = run_episode(env, expert, episode_seed(seed, episode), record=True).records
+        if episode in replay:
+            planner = RecordedActions(replay[episode])
+        else:
+            expert = expert or MPPIExpert(env, expert_config(level, **overrides))
+            planner = expert
+        out[episode] = run_episode(env, planner, episode_seed(seed, episode), record=True).records
         if progress is not None:
             progress(out[episode])
     return out
+
+
+def _check_replayed(records: dict[int, dict], recorded: dict) -> None:
+    for episode, rec in records.items():
+        want = (recorded["episode_steps"][str(episode)], recorded["episode_success"][str(episode)])
+        got = (len(rec["reward"]), bool(rec["success"][-1]))
+        if got != want:
+            raise SystemExit(f"replayed episode {episode} ran {got[0]} steps, success {got[1]}; "
+                             f"the record says {want[0]} steps, success {want[1]}: the env or its "
+                             "seeding changed since the record was made")
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -65,6 +101,7 @@ def main(argv: list[str] | None = None) -> None:
 
     from tqdm import tqdm
 
+    from rapac_rl.data.demo_records import load_record, record_metadata, save_record
     from rapac_rl.data.demos import add_chunk, finished_episodes, new_metadata, read_metadata
     from rapac_rl.envs.kinetix import LEVELS
     from rapac_rl.experts import expert_config
@@ -73,31 +110,44 @@ def main(argv: list[str] | None = None) -> None:
         raise SystemExit(f"unknown level {level!r}; expected one of {LEVELS}")
     overrides = {k: getattr(args, k) for k in ("samples", "horizon") if getattr(args, k)}
     expert = {"name": "mppi", "config": expert_config(level, **overrides).to_dict()}
+    replay, recorded = {}, None
+    if args.from_record:
+        replay, recorded = load_record(args.from_record)
+        if recorded["level"] != level:
+            raise SystemExit(f"{args.from_record} records {recorded['level']}, not {level}")
+        fresh = record_metadata(recorded)
+    else:
+        fresh = new_metadata(level, args.seed, 500, expert, action_noise=0.1, max_steps=256)
+    episodes = args.episodes or (len(replay) if replay else 500)
     args.out.mkdir(parents=True, exist_ok=True)
-    meta = read_metadata(args.out)
-    if meta is None:
-        meta = new_metadata(level, args.seed, args.episodes, expert, action_noise=0.1,
-                            max_steps=256)
-    elif (meta["level"], meta["seed"], meta["expert"]) != (level, args.seed, expert):
-        raise SystemExit(f"{args.out} holds demonstrations of another level, seed or expert")
-    meta["episodes_requested"] = args.episodes
+    meta = read_metadata(args.out) or fresh
+    if (meta["level"], meta["seed"], meta["expert"]) != (fresh["level"], fresh["seed"], fresh["expert"]):
+        raise SystemExit(f"{args.out} holds demonstrations of another level, seed or expert "
+                         f"than {args.from_record or 'this command'}")
+    meta["episodes_requested"] = episodes
     done = finished_episodes(meta)
-    todo = [e for e in range(args.episodes) if e not in done]
+    todo = [e for e in range(episodes) if e not in done]
+    if meta["expert"] != expert and any(e not in replay for e in todo):
+        raise SystemExit(f"episodes {[e for e in todo if e not in replay][:5]}... are not in "
+                         f"{args.from_record}, and its expert differs from this version's")
     chunks = [todo[i:i + args.chunk] for i in range(0, len(todo), args.chunk)]
-    bar = tqdm(total=args.episodes, initial=len(done), unit="episode", desc=level)
+    bar = tqdm(total=episodes, initial=len(done), unit="episode", desc=level)
 
     def finish(records: dict[int, dict]) -> None:
         nonlocal meta
+        if recorded is not None:
+            _check_replayed({e: r for e, r in records.items() if e in replay}, recorded)
         meta = add_chunk(args.out, meta, records)
         bar.set_postfix(success=f"{meta['success_rate']:.3f}")
 
     if args.workers <= 1:
         for chunk in chunks:
-            finish(record_episodes(level, overrides, args.seed, chunk,
-                                   progress=lambda _: bar.update(1)))
+            finish(record_episodes(level, overrides, meta["seed"], chunk,
+                                   progress=lambda _: bar.update(1), replay=replay))
     else:
         with ProcessPoolExecutor(args.workers) as pool:
-            jobs = [pool.submit(record_episodes, level, overrides, args.seed, c) for c in chunks]
+            jobs = [pool.submit(record_episodes, level, overrides, meta["seed"], c, None,
+                                {e: replay[e] for e in c if e in replay}) for c in chunks]
             for job in jobs:  # in order, so chunks are listed by episode id
                 records = job.result()
                 bar.update(len(records))
@@ -105,6 +155,8 @@ def main(argv: list[str] | None = None) -> None:
     bar.close()
     print(f"{meta['episodes']} episodes, {meta['steps']} steps, success rate "
           f"{meta['success_rate']:.3f} -> {args.out}")
+    if args.save_record:
+        print(f"action record -> {save_record(args.out, args.save_record)}")
 
 
 if __name__ == "__main__":

@@ -14,6 +14,10 @@ usage: scripts/pipeline.sh TASK [SEED ...]
 
 environment (defaults in brackets):
   EPISODES [500 kinetix, 200 robomimic]  expert demonstrations  DEMOS [data/demos, data/robomimic]
+  RECORDS [demo_records]  Kinetix action records: demos are replayed from
+                      RECORDS/kinetix/<level>.npz when it exists (EPISODES then defaults to
+                      its count) and the record is written after recording
+  WORKERS [1]         Kinetix expert processes
   BASE_STEPS [8000]   base optimizer steps             CKPTS [checkpoints]
   STEPS [6000]        RAPAC and A2C2 optimizer steps   RESULTS [results/<family>]
   SIZE [cpu]          base size: cpu or paper          EVAL_EPISODES [100 kinetix, 50 robomimic]
@@ -31,7 +35,10 @@ steps=${STEPS:-6000}
 case $family in
     kinetix)
         demos=${DEMOS:-data/demos}/$name delays=0-4
-        python -m rapac_rl.demos "$task" --episodes "${EPISODES:-500}" --out "$demos"
+        record=${RECORDS:-demo_records}/kinetix/$name.npz
+        demo_args=(--episodes "${EPISODES:-500}" --save-record "$record")
+        [[ -f $record ]] && demo_args=(--from-record "$record" ${EPISODES:+--episodes "$EPISODES"} --save-record "$record")
+        python -m rapac_rl.demos "$task" --out "$demos" --workers "${WORKERS:-1}" "${demo_args[@]}"
         eval_episodes=${EVAL_EPISODES:-100} num_envs=${NUM_ENVS:-25} ;;
     robomimic)
         demos=${DEMOS:-data/robomimic}/$name.hdf5 delays=0-7

@@ -95,3 +95,44 @@ def test_expert_episode_replays_into_a_gif_and_a_strip(tmp_path):
     assert [p.suffix for p in paths] == [".gif", ".png"] and all(p.stat().st_size for p in paths)
     with pytest.raises(ValueError, match="episode 5"):
         write_expert_episode(tmp_path / "demos", 5, tmp_path / "pictures")
+
+
+def test_action_record_rebuilds_the_folder_bit_for_bit(tmp_path):
+    from rapac_rl.data.demo_records import load_record
+
+    demos.main(ARGS + ["--episodes", "2", "--out", str(tmp_path / "planned"),
+                       "--save-record", str(tmp_path / "rec.npz")])
+    actions, _ = load_record(tmp_path / "rec.npz")
+    assert sorted(actions) == [0, 1]
+    # the replay needs no planner: the record's expert settings are not on the command line
+    demos.main(["kinetix/cartpole_thrust", "--out", str(tmp_path / "replayed"),
+                "--from-record", str(tmp_path / "rec.npz"), "--workers", "2"])
+    planned, meta_planned = load_demos(tmp_path / "planned")
+    replayed, meta_replayed = load_demos(tmp_path / "replayed")
+    assert set(planned.keys()) == set(replayed.keys())
+    for key in planned.keys():
+        assert torch.equal(planned[key], replayed[key]), key
+    assert {k: v for k, v in meta_planned.items() if k != "chunks"} == \
+        {k: v for k, v in meta_replayed.items() if k != "chunks"}
+
+
+def test_action_record_refuses_another_level_and_a_diverged_replay(tmp_path):
+    import json
+
+    import numpy as np
+
+    demos.main(ARGS + ["--episodes", "1", "--out", str(tmp_path / "planned"),
+                       "--save-record", str(tmp_path / "rec.npz")])
+    with pytest.raises(SystemExit, match="records cartpole_thrust, not catapult"):
+        demos.main(["kinetix/catapult", "--out", str(tmp_path / "x"), "--from-record",
+                    str(tmp_path / "rec.npz")])
+    with np.load(tmp_path / "rec.npz") as f:
+        arrays = dict(f)
+    meta = json.loads(str(arrays["metadata"]))
+    meta["episode_steps"]["0"] += 1
+    arrays["metadata"] = np.array(json.dumps(meta))
+    np.savez(tmp_path / "bad.npz", **arrays)
+    with pytest.raises(SystemExit, match="replayed episode 0 ran"):
+        demos.main(["kinetix/cartpole_thrust", "--out", str(tmp_path / "bad"),
+                    "--from-record", str(tmp_path / "bad.npz")])
+    assert read_metadata(tmp_path / "bad") is None or read_metadata(tmp_path / "bad")["episodes"] == 0

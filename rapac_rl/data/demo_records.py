@@ -50,6 +50,7 @@ def save_record(folder: str | Path, path: str | Path) -> Path:
             np.savez_compressed(f, planned_action=demos["planned_action"].numpy(),
                                 episode=ids.astype(np.int64), steps=steps.astype(np.int64),
                                 metadata=np.array(json.dumps(kept, sort_keys=True)))
+        os.chmod(tmp, 0o644)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

@@ -1,0 +1,38 @@
+"""scripts/pipeline.sh end to end at toy scale: replayed demos, two lanes, every cell evaluated."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+from pathlib import Path
+
+import pytest
+
+import rapac_rl.demos as demos
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.mark.slow
+def test_pipeline_in_two_lanes_replays_the_record_and_fills_every_cell(tmp_path):
+    record = tmp_path / "records" / "kinetix" / "cartpole_thrust.npz"
+    demos.main(["kinetix/cartpole_thrust", "--chunk", "1", "--samples", "8", "--horizon", "8",
+                "--episodes", "2", "--out", str(tmp_path / "planned"), "--save-record", str(record)])
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "RECORDS": str(tmp_path / "records"),
+           "DEMOS": str(tmp_path / "demos"), "CKPTS": str(tmp_path / "ckpts"),
+           "RESULTS": str(tmp_path / "results"), "BASE_STEPS": "2", "STEPS": "2",
+           "EVAL_EPISODES": "2", "NUM_ENVS": "2", "JOBS": "2"}
+    done = subprocess.run([str(ROOT / "scripts" / "pipeline.sh"), "kinetix/cartpole_thrust", "0"],
+                          cwd=tmp_path, env=env, capture_output=True, text=True, timeout=900)
+    assert done.returncode == 0, done.stderr[-3000:]
+    meta = json.loads((tmp_path / "demos" / "cartpole_thrust" / "metadata.json").read_text())
+    assert meta["episodes"] == 2  # the record's count, not the default 500
+    seed_dir = tmp_path / "ckpts" / "kinetix_cartpole_thrust" / "seed0"
+    for trained in ("base", "rapac", "a2c2", "rapac-lora", "rapac-target"):
+        assert (seed_dir / trained / "final.pt").is_file(), trained
+    records = json.loads((tmp_path / "results" / "results.json").read_text())
+    cells = {(r["method"], r["delay"]) for r in records}
+    methods = ("naive", "rtc", "a2c2", "rapac", "rapac-lora", "rapac-target")
+    assert cells == {(m, d) for m in methods for d in range(5)}
+    assert len(records) == len(cells)  # no cell evaluated twice by the two lanes

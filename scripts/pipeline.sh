@@ -16,7 +16,7 @@ environment (defaults in brackets):
   EPISODES [500 kinetix, 200 robomimic]  expert demonstrations  DEMOS [data/demos, data/robomimic]
   RECORDS [demo_records]  Kinetix action records: demos are replayed from
                       RECORDS/kinetix/<level>.npz when it exists (EPISODES then defaults to
-                      its count) and the record is written after recording
+                      its count); it is written after recording where there is none
   WORKERS [1]         Kinetix expert processes
   BASE_STEPS [8000]   base optimizer steps             CKPTS [checkpoints]
   STEPS [6000]        RAPAC and A2C2 optimizer steps   RESULTS [results/<family>]
@@ -38,7 +38,7 @@ case $family in
         demos=${DEMOS:-data/demos}/$name delays=0-4
         record=${RECORDS:-demo_records}/kinetix/$name.npz
         demo_args=(--episodes "${EPISODES:-500}" --save-record "$record")
-        [[ -f $record ]] && demo_args=(--from-record "$record" ${EPISODES:+--episodes "$EPISODES"} --save-record "$record")
+        [[ -f $record ]] && demo_args=(--from-record "$record" ${EPISODES:+--episodes "$EPISODES"})
         python -m rapac_rl.demos "$task" --out "$demos" --workers "${WORKERS:-1}" "${demo_args[@]}"
         eval_episodes=${EVAL_EPISODES:-100} num_envs=${NUM_ENVS:-25} ;;
     robomimic)

@@ -75,10 +75,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="rapac: the Table I variant (default: full)")
     parser.add_argument("--policy", choices=("flow", "dit"),
                         help="base: flow MLP-Mixer or diffusion transformer (default: flow on Kinetix, dit on RoboMimic)")
-    parser.add_argument("--size", default="cpu", choices=("small", "cpu", "paper"),
+    parser.add_argument("--size", default="cpu", choices=("cpu", "paper"),
                         help="base: model size; 'paper' is RTC's 4 x 256 mixer (about 3M parameters) or Diffusion "
-                        "Policy's 8 x 256 transformer with 100 DDPM steps (cpu: 4 x 128, 10 DDIM steps; "
-                        "small, transformer only: 4 x 64, 10 DDIM steps)")
+                        "Policy's 8 x 256 transformer with 100 DDPM steps (cpu: 4 x 128, 10 DDIM steps)")
     parser.add_argument("--horizon", type=int, help="base: chunk length H (default: 8 on Kinetix, 16 on RoboMimic)")
     parser.add_argument("--max-delay", type=int, help="rapac: d_max (default: 4 on Kinetix, 7 on RoboMimic)")
     parser.add_argument("--ema", action=argparse.BooleanOptionalAction,
@@ -152,8 +151,6 @@ def base_job(args, demos, generator) -> Job:
 
     dims = {"obs_dim": demos["observation"].shape[-1], "action_dim": demos["action"].shape[-1],
             "horizon": args.horizon}
-    if args.policy != "dit" and args.size == "small":
-        raise SystemExit("error: --size small is a diffusion-transformer size; the flow mixer has cpu and paper")
     if args.policy == "dit":
         policy = DiffusionPolicy.named(args.size, **dims)
         s = policy.schedule

@@ -102,8 +102,6 @@ def test_mismatched_resume_and_demos_are_refused(tmp_path):
     with pytest.raises(SystemExit, match="demonstrations of 'kinetix/cartpole_thrust', not of --task 'kinetix/catapult'"):
         main(["base", *common(demos, tmp_path / "other", 2), "--task", "kinetix/catapult"])
     assert main(["rapac", *common(demos, tmp_path / "rapac", 2)]) == 2  # no --base
-    with pytest.raises(SystemExit, match="--size small is a diffusion-transformer size"):
-        main(["base", *common(demos, tmp_path / "small", 2, "--size", "small")])
 
 
 def test_learning_rate_warms_up_then_follows_its_schedule():

@@ -16,11 +16,9 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-#: Named sizes: "small" trains a task's whole pipeline within hours on two CPU cores;
-#: "cpu" trains on a laptop core; "paper" is Diffusion Policy's transformer
+#: Named sizes: "cpu" trains on a laptop core; "paper" is Diffusion Policy's transformer
 #: (8 layers, 4 heads, 256-d embeddings), the size of the paper's RoboMimic base.
 DIT_SIZES: dict[str, dict[str, int]] = {
-    "small": {"n_layer": 4, "n_head": 4, "n_emb": 64},
     "cpu": {"n_layer": 4, "n_head": 4, "n_emb": 128},
     "paper": {"n_layer": 8, "n_head": 4, "n_emb": 256},
 }

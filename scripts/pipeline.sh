@@ -20,7 +20,7 @@ environment (defaults in brackets):
   WORKERS [1]         Kinetix expert processes
   BASE_STEPS [8000]   base optimizer steps             CKPTS [checkpoints]
   STEPS [6000]        RAPAC and A2C2 optimizer steps   RESULTS [results/<family>]
-  SIZE [cpu]          base size: cpu or paper            EVAL_EPISODES [100 kinetix, 50 robomimic]
+  SIZE [cpu]          base size: cpu or paper          EVAL_EPISODES [100 kinetix, 50 robomimic]
   NUM_ENVS [25 kinetix, 5 robomimic]  env copies per evaluation worker
   ABLATION [1]        also train and evaluate the Table I variants (rapac-lora, rapac-target)
   JOBS [1]            parallel lanes for the trainings and the evaluations (one per free core)

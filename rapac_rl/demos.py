@@ -34,8 +34,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--episodes", type=int, help="episodes in all (default 500, or the "
                         "record's count with --from-record)")
     parser.add_argument("--out", type=Path, required=True, help="output folder")
-    parser.add_argument("--seed", type=int, default=0, help="run seed; episode e uses "
-                        "episode_seed(seed, e) for the action noise and the planner")
+    parser.add_argument("--seed", type=int, help="run seed (default 0, or the record's); episode e "
+                        "uses episode_seed(seed, e) for the action noise and the planner")
     parser.add_argument("--workers", type=int, default=1, help="processes (default 1)")
     parser.add_argument("--chunk", type=int, default=10, help="episodes per stored chunk")
     parser.add_argument("--samples", type=int, help="override the planner's sample count")
@@ -115,9 +115,11 @@ def main(argv: list[str] | None = None) -> None:
         replay, recorded = load_record(args.from_record)
         if recorded["level"] != level:
             raise SystemExit(f"{args.from_record} records {recorded['level']}, not {level}")
+        if args.seed is not None and args.seed != recorded["seed"]:
+            raise SystemExit(f"{args.from_record} records run seed {recorded['seed']}, not --seed {args.seed}")
         fresh = record_metadata(recorded)
     else:
-        fresh = new_metadata(level, args.seed, 500, expert, action_noise=0.1, max_steps=256)
+        fresh = new_metadata(level, args.seed or 0, 500, expert, action_noise=0.1, max_steps=256)
     episodes = args.episodes or (len(replay) if replay else 500)
     args.out.mkdir(parents=True, exist_ok=True)
     meta = read_metadata(args.out) or fresh

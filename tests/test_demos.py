@@ -126,6 +126,9 @@ def test_action_record_refuses_another_level_and_a_diverged_replay(tmp_path):
     with pytest.raises(SystemExit, match="records cartpole_thrust, not catapult"):
         demos.main(["kinetix/catapult", "--out", str(tmp_path / "x"), "--from-record",
                     str(tmp_path / "rec.npz")])
+    with pytest.raises(SystemExit, match="records run seed 0, not --seed 3"):
+        demos.main(["kinetix/cartpole_thrust", "--out", str(tmp_path / "x"), "--seed", "3",
+                    "--from-record", str(tmp_path / "rec.npz")])
     with np.load(tmp_path / "rec.npz") as f:
         arrays = dict(f)
     meta = json.loads(str(arrays["metadata"]))

@@ -79,7 +79,7 @@ class RecordedActions:
     recorded episode's planned actions in order (delay 0, a plan every step)."""
 
     def __init__(self, actions: np.ndarray) -> None:
-        self.actions, self.t, self.rng = actions, 0, None
+        self.actions, self.t = actions, 0
 
     def reset(self) -> None:
         self.t = 0

@@ -5,26 +5,17 @@ from __future__ import annotations
 import fcntl
 import json
 import math
-import os
 import statistics
-import tempfile
 from collections import defaultdict
 from pathlib import Path
+
+from rapac_rl.atomic_files import atomic_write
 
 
 def write_json_atomic(path: Path, data) -> None:
     """Writes ``data`` as JSON so that a crash leaves either the old or the new file."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(data, f, indent=1)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
+    with atomic_write(path) as tmp:
+        tmp.write_text(json.dumps(data, indent=1))
 
 
 class ResultStore:
@@ -157,11 +148,9 @@ def plot_success_vs_delay(summary: dict, path: Path, title: str) -> None:
     axes.flat[0].legend(fontsize="small")
     fig.suptitle(title)
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp.png")
-    fig.savefig(tmp)
+    with atomic_write(path) as tmp:
+        fig.savefig(tmp)
     plt.close(fig)
-    os.replace(tmp, path)
 
 
 def delay_range_average(records: list[dict], method: str, delays: list[int]) -> dict[int, float]:

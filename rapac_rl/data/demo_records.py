@@ -25,12 +25,11 @@ Example:
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from rapac_rl.atomic_files import atomic_write
 from .demos import load_demos, new_metadata
 
 RUN_FIELDS = ("level", "seed", "episodes_requested", "expert", "action_noise", "max_steps")
@@ -43,18 +42,10 @@ def save_record(folder: str | Path, path: str | Path) -> Path:
     ids, steps = np.unique(episode, return_counts=True)
     kept = {k: meta[k] for k in RUN_FIELDS + ("episode_success", "episode_steps") if k in meta}
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".npz")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez_compressed(f, planned_action=demos["planned_action"].numpy(),
-                                episode=ids.astype(np.int64), steps=steps.astype(np.int64),
-                                metadata=np.array(json.dumps(kept, sort_keys=True)))
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_write(path) as tmp:
+        np.savez_compressed(tmp, planned_action=demos["planned_action"].numpy(),
+                            episode=ids.astype(np.int64), steps=steps.astype(np.int64),
+                            metadata=np.array(json.dumps(kept, sort_keys=True)))
     return path
 
 

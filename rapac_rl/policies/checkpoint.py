@@ -19,6 +19,7 @@ from pathlib import Path
 
 import torch
 
+from rapac_rl.atomic_files import atomic_write
 from rapac_rl.policies.diffusion_policy import DiffusionActor, DiffusionPolicy
 from rapac_rl.policies.flow_policy import FlowActor, FlowPolicy
 from rapac_rl.policies.generator_actor import ChunkGenerator, GeneratorActor
@@ -98,10 +99,8 @@ def save_checkpoint(
 def write_checkpoint_data(data: dict, path: str | Path) -> Path:
     """Writes checkpoint ``data`` (as :func:`read_checkpoint` returns it) to ``path`` atomically."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    torch.save(data, tmp)
-    os.replace(tmp, path)
+    with atomic_write(path) as tmp:
+        torch.save(data, tmp)
     return path
 
 

@@ -1,0 +1,64 @@
+"""How large A2C2's learned correction is, per action dimension, on the demonstrations' states.
+
+    python scripts/a2c2_residuals.py checkpoints/kinetix_h17_unicycle/seed0/a2c2/final.pt \\
+        --demos data/demos/h17_unicycle --episodes 40
+
+prints, in the base policy's normalized action units, the spread of the base's chunk entries,
+of the training target (expert action minus base action) and of the head's residual, and
+the head's mean squared error against the target next to that of a zero residual.
+``--zero-head DIR`` also writes a copy of the checkpoint set (base and the A2C2 head with its
+last layer zeroed) under ``DIR/<task>/seed<S>/``, to check with ``python -m rapac_rl.eval
+--methods a2c2,naive --checkpoints DIR`` that a zero correction gives Naive's cells.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+from pathlib import Path
+
+import torch
+
+from rapac_rl.baselines.a2c2 import a2c2_samples
+from rapac_rl.data import load_demos
+from rapac_rl.policies import load_actor
+from rapac_rl.policies.checkpoint import read_checkpoint, write_checkpoint_data
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("checkpoint", type=Path, help="an A2C2 final.pt written by rapac_rl.train a2c2")
+    parser.add_argument("--demos", type=Path, required=True, help="the demonstration folder it was trained on")
+    parser.add_argument("--episodes", type=int, default=40, help="first N episodes to measure on (default 40)")
+    parser.add_argument("--noise-scale", type=float, default=0.0, help="base sampling noise scale (default 0)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--zero-head", type=Path, metavar="DIR", help="also write the zeroed-head checkpoint set here")
+    args = parser.parse_args()
+
+    actor = load_actor(args.checkpoint)
+    demos, _ = load_demos(args.demos)
+    demos = demos[torch.isin(demos["episode"], demos["episode"].unique()[: args.episodes])]
+    samples = a2c2_samples(demos, actor.policy, torch.Generator().manual_seed(args.seed), noise_scale=args.noise_scale)
+    with torch.no_grad():
+        residual = actor.head(samples["observation"], samples["base_action"], samples["index"])
+    target = samples["target"]
+    print(f"{samples.shape[0]} per-step samples from {args.episodes} episodes, normalized action units")
+    for name, value in [("base action std", samples["base_action"].std(0)), ("target mean", target.mean(0)),
+                        ("target std", target.std(0)), ("residual mean", residual.mean(0)),
+                        ("residual std", residual.std(0))]:
+        print(f"{name:>16}: " + " ".join(f"{v:+.3f}" for v in value.tolist()))
+    print(f"MSE head {((residual - target) ** 2).mean():.4f}, zero residual {(target ** 2).mean():.4f}")
+
+    if args.zero_head:
+        data = read_checkpoint(args.checkpoint, kind="a2c2")
+        last = f"mlp.{len(actor.head.mlp) - 1}"
+        for name in (f"{last}.weight", f"{last}.bias"):
+            data["state"][name] = torch.zeros_like(data["state"][name])
+        seed_dir = args.checkpoint.resolve().parent.parent
+        dest = args.zero_head / seed_dir.parent.name / seed_dir.name
+        shutil.copytree(seed_dir / "base", dest / "base", dirs_exist_ok=True)
+        print(f"wrote {write_checkpoint_data(data, dest / 'a2c2' / 'final.pt')}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,33 @@
+"""scripts/a2c2_residuals.py: measures a trained head on the demos and writes a zeroed-head copy."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import torch
+
+from rapac_rl.policies import load_actor
+from rapac_rl.train import main
+from synthetic_demos import write_synthetic_demos
+
+SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "a2c2_residuals.py"
+
+
+def test_reports_the_residual_and_zeroes_a_copy_of_the_head(tmp_path):
+    demos = write_synthetic_demos(tmp_path / "demos", episodes=4)
+    seed_dir = tmp_path / "checkpoints" / "kinetix_cartpole_thrust" / "seed0"
+    common = ["--task", "kinetix/cartpole_thrust", "--demos", demos, "--steps", "3", "--batch-size", "16",
+              "--no-progress"]
+    assert main(["base", *common, "--out", str(seed_dir / "base")]) == 0
+    assert main(["a2c2", *common, "--out", str(seed_dir / "a2c2"), "--base", str(seed_dir / "base" / "final.pt")]) == 0
+    trained = seed_dir / "a2c2" / "final.pt"
+    out = subprocess.run([sys.executable, str(SCRIPT), str(trained), "--demos", demos, "--episodes", "2",
+                          "--zero-head", str(tmp_path / "zero")], capture_output=True, text=True, check=True).stdout
+    assert "from 2 episodes" in out and "residual std" in out and "MSE head" in out
+
+    zeroed = load_actor(tmp_path / "zero" / "kinetix_cartpole_thrust" / "seed0" / "a2c2" / "final.pt")
+    original = load_actor(trained)
+    obs, action = torch.randn(5, zeroed.head.config.obs_dim), torch.randn(5, zeroed.head.config.action_dim)
+    index = torch.zeros(5, 1, dtype=torch.long)
+    assert not torch.equal(original.head(obs, action, index), torch.zeros(5, zeroed.head.config.action_dim))
+    assert torch.equal(zeroed.head(obs, action, index), torch.zeros(5, zeroed.head.config.action_dim))

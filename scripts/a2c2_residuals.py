@@ -5,7 +5,8 @@
 
 prints, in the base policy's normalized action units, the spread of the base's chunk entries,
 of the training target (expert action minus base action) and of the head's residual, and
-the head's mean squared error against the target next to that of a zero residual.
+the head's mean squared error against the target next to that of a zero residual; then the
+same for action dimension ``--dim`` per chunk index k.
 ``--zero-head DIR`` also writes a copy of the checkpoint set (base and the A2C2 head with its
 last layer zeroed) under ``DIR/<task>/seed<S>/``, to check with ``python -m rapac_rl.eval
 --methods a2c2,naive --checkpoints DIR`` that a zero correction gives Naive's cells.
@@ -31,6 +32,7 @@ def main() -> None:
     parser.add_argument("--demos", type=Path, required=True, help="the demonstration folder it was trained on")
     parser.add_argument("--episodes", type=int, default=40, help="first N episodes to measure on (default 40)")
     parser.add_argument("--noise-scale", type=float, default=0.0, help="base sampling noise scale (default 0)")
+    parser.add_argument("--dim", type=int, default=0, help="action dimension of the per-index table (default 0)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--zero-head", type=Path, metavar="DIR", help="also write the zeroed-head checkpoint set here")
     args = parser.parse_args()
@@ -48,6 +50,12 @@ def main() -> None:
                         ("residual std", residual.std(0))]:
         print(f"{name:>16}: " + " ".join(f"{v:+.3f}" for v in value.tolist()))
     print(f"MSE head {((residual - target) ** 2).mean():.4f}, zero residual {(target ** 2).mean():.4f}")
+    index = samples["index"].squeeze(-1)
+    print(f"action dimension {args.dim} per chunk index k:")
+    for k in index.unique().tolist():
+        t, r = target[index == k, args.dim], residual[index == k, args.dim]
+        print(f"  k={k}: target std {t.std():.3f}, residual std {r.std():.3f}, "
+              f"MSE head {((r - t) ** 2).mean():.3f}, zero residual {(t ** 2).mean():.3f}")
 
     if args.zero_head:
         data = read_checkpoint(args.checkpoint, kind="a2c2")

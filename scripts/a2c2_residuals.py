@@ -7,9 +7,10 @@ prints, in the base policy's normalized action units, the spread of the base's c
 of the training target (expert action minus base action) and of the head's residual, and
 the head's mean squared error against the target next to that of a zero residual; then the
 same for action dimension ``--dim`` per chunk index k.
-``--zero-head DIR`` also writes a copy of the checkpoint set (base and the A2C2 head with its
-last layer zeroed) under ``DIR/<task>/seed<S>/``, to check with ``python -m rapac_rl.eval
---methods a2c2,naive --checkpoints DIR`` that a zero correction gives Naive's cells.
+``--scaled-head DIR`` also writes a copy of the checkpoint set (base, and the A2C2 head with
+its last layer multiplied by ``--head-scale``, default 0) under ``DIR/<task>/seed<S>/``, for
+``python -m rapac_rl.eval --methods a2c2,naive --checkpoints DIR``: a zero correction must give
+Naive's cells, and smaller scales show how success depends on the correction's gain.
 """
 
 from __future__ import annotations
@@ -34,7 +35,8 @@ def main() -> None:
     parser.add_argument("--noise-scale", type=float, default=0.0, help="base sampling noise scale (default 0)")
     parser.add_argument("--dim", type=int, default=0, help="action dimension of the per-index table (default 0)")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--zero-head", type=Path, metavar="DIR", help="also write the zeroed-head checkpoint set here")
+    parser.add_argument("--scaled-head", type=Path, metavar="DIR", help="also write the scaled-head checkpoint set here")
+    parser.add_argument("--head-scale", type=float, default=0.0, help="factor on the head's last layer (default 0)")
     args = parser.parse_args()
 
     actor = load_actor(args.checkpoint)
@@ -57,13 +59,13 @@ def main() -> None:
         print(f"  k={k}: target std {t.std():.3f}, residual std {r.std():.3f}, "
               f"MSE head {((r - t) ** 2).mean():.3f}, zero residual {(t ** 2).mean():.3f}")
 
-    if args.zero_head:
+    if args.scaled_head:
         data = read_checkpoint(args.checkpoint, kind="a2c2")
         last = f"mlp.{len(actor.head.mlp) - 1}"
         for name in (f"{last}.weight", f"{last}.bias"):
-            data["state"][name] = torch.zeros_like(data["state"][name])
+            data["state"][name] = data["state"][name] * args.head_scale
         seed_dir = args.checkpoint.resolve().parent.parent
-        dest = args.zero_head / seed_dir.parent.name / seed_dir.name
+        dest = args.scaled_head / seed_dir.parent.name / seed_dir.name
         shutil.copytree(seed_dir / "base", dest / "base", dirs_exist_ok=True)
         print(f"wrote {write_checkpoint_data(data, dest / 'a2c2' / 'final.pt')}")
 

@@ -22,7 +22,7 @@ def test_reports_the_residual_and_zeroes_a_copy_of_the_head(tmp_path):
     assert main(["a2c2", *common, "--out", str(seed_dir / "a2c2"), "--base", str(seed_dir / "base" / "final.pt")]) == 0
     trained = seed_dir / "a2c2" / "final.pt"
     out = subprocess.run([sys.executable, str(SCRIPT), str(trained), "--demos", demos, "--episodes", "2",
-                          "--zero-head", str(tmp_path / "zero")], capture_output=True, text=True, check=True).stdout
+                          "--scaled-head", str(tmp_path / "zero")], capture_output=True, text=True, check=True).stdout
     assert "from 2 episodes" in out and "residual std" in out and "MSE head" in out
 
     zeroed = load_actor(tmp_path / "zero" / "kinetix_cartpole_thrust" / "seed0" / "a2c2" / "final.pt")

@@ -24,7 +24,7 @@ import torch
 from rapac_rl.baselines.a2c2 import a2c2_samples
 from rapac_rl.data import load_demos
 from rapac_rl.policies import load_actor
-from rapac_rl.policies.checkpoint import read_checkpoint, write_checkpoint_data
+from rapac_rl.policies.checkpoint import CheckpointError, read_checkpoint, resolve_base, write_checkpoint_data
 
 
 def main() -> None:
@@ -39,14 +39,21 @@ def main() -> None:
     parser.add_argument("--head-scale", type=float, default=0.0, help="factor on the head's last layer (default 0)")
     args = parser.parse_args()
 
+    try:
+        data = read_checkpoint(args.checkpoint, kind="a2c2")
+    except CheckpointError as error:
+        parser.error(str(error))
     actor = load_actor(args.checkpoint)
+    if not 0 <= args.dim < actor.head.config.action_dim:
+        parser.error(f"--dim {args.dim} is not an action dimension (0..{actor.head.config.action_dim - 1})")
     demos, _ = load_demos(args.demos)
     demos = demos[torch.isin(demos["episode"], demos["episode"].unique()[: args.episodes])]
     samples = a2c2_samples(demos, actor.policy, torch.Generator().manual_seed(args.seed), noise_scale=args.noise_scale)
     with torch.no_grad():
         residual = actor.head(samples["observation"], samples["base_action"], samples["index"])
     target = samples["target"]
-    print(f"{samples.shape[0]} per-step samples from {args.episodes} episodes, normalized action units")
+    print(f"{samples.shape[0]} per-step samples from {demos['episode'].unique().numel()} episodes, "
+          "normalized action units")
     for name, value in [("base action std", samples["base_action"].std(0)), ("target mean", target.mean(0)),
                         ("target std", target.std(0)), ("residual mean", residual.mean(0)),
                         ("residual std", residual.std(0))]:
@@ -60,13 +67,13 @@ def main() -> None:
               f"MSE head {((r - t) ** 2).mean():.3f}, zero residual {(t ** 2).mean():.3f}")
 
     if args.scaled_head:
-        data = read_checkpoint(args.checkpoint, kind="a2c2")
         last = f"mlp.{len(actor.head.mlp) - 1}"
         for name in (f"{last}.weight", f"{last}.bias"):
             data["state"][name] = data["state"][name] * args.head_scale
-        seed_dir = args.checkpoint.resolve().parent.parent
-        dest = args.scaled_head / seed_dir.parent.name / seed_dir.name
-        shutil.copytree(seed_dir / "base", dest / "base", dirs_exist_ok=True)
+        dest = args.scaled_head / data["task"].replace("/", "_") / args.checkpoint.resolve().parent.parent.name
+        base, _ = resolve_base(args.checkpoint, data)
+        (dest / "base").mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(base, dest / "base" / "final.pt")  # where the head's recorded relpath looks
         print(f"wrote {write_checkpoint_data(data, dest / 'a2c2' / 'final.pt')}")
 
 

@@ -9,6 +9,7 @@ from tensordict import TensorDict
 from rapac_rl.data.samples import sample_buffer
 from rapac_rl.data.task_demos import load_task_demos
 from rapac_rl.policies import DiffusionActor, DiffusionPolicy, DiTConfig, NoiseSchedule, RAPACActor, RAPACConfig
+from fitting import fit
 from robomimic_demos import ACTION_DIM, OBS_DIM, write_tiny_hdf5
 
 
@@ -63,16 +64,13 @@ def test_loss_decreases_on_a_toy_set(tmp_path):
     policy = tiny_dit().fit_normalizers(demos["observation"], demos["action"])
     g = torch.Generator().manual_seed(0)
     rb = sample_buffer(demos, 16, 0, 64, policy.obs_norm, policy.action_norm, g, obs_horizon=2)
-    optimizer = torch.optim.AdamW(policy.parameters(), 3e-3)
-    losses = []
-    for _ in range(120):
+
+    def loss():
         batch = rb.sample()
         assert batch["observation"].shape == (64, 2, OBS_DIM)
-        loss = policy.loss(batch["observation"], batch["target", "actions"], generator=g)
-        optimizer.zero_grad()
-        loss.backward()
-        optimizer.step()
-        losses.append(loss.item())
+        return policy.loss(batch["observation"], batch["target", "actions"], generator=g)
+
+    losses = fit(policy.parameters(), loss, 120, 3e-3, torch.optim.AdamW)
     assert sum(losses[-20:]) / 20 < 0.5 * sum(losses[:20]) / 20
 
 

@@ -7,6 +7,7 @@ from tensordict import TensorDict
 from rapac_rl.data.samples import sample_buffer
 from rapac_rl.data.demos import load_demos
 from rapac_rl.policies import ChunkActor, FlowActor, FlowMixerConfig, FlowPolicy, Normalizer
+from fitting import fit
 from synthetic_demos import ACTION_DIM, OBS_DIM, write_synthetic_demos
 
 
@@ -42,15 +43,12 @@ def test_flow_loss_decreases_on_toy_demos(tmp_path):
     policy = tiny_policy().fit_normalizers(demos["observation"], demos["action"])
     g = torch.Generator().manual_seed(0)
     rb = sample_buffer(demos, 8, 0, 64, policy.obs_norm, policy.action_norm, g)
-    optimizer = torch.optim.Adam(policy.parameters(), 3e-3)
-    losses = []
-    for _ in range(120):
+
+    def loss():
         batch = rb.sample()
-        loss = policy.loss(batch["observation"], batch["target", "actions"], generator=g)
-        optimizer.zero_grad()
-        loss.backward()
-        optimizer.step()
-        losses.append(loss.item())
+        return policy.loss(batch["observation"], batch["target", "actions"], generator=g)
+
+    losses = fit(policy.parameters(), loss, 120, 3e-3)
     assert sum(losses[-20:]) / 20 < 0.5 * sum(losses[:20]) / 20
 
 

@@ -11,6 +11,7 @@ from tensordict import TensorDict
 from rapac_rl.data.samples import sample_buffer
 from rapac_rl.data.demos import load_demos
 from rapac_rl.policies import FlowActor, FlowMixerConfig, FlowPolicy, RAPACActor, RAPACConfig
+from fitting import fit
 from synthetic_demos import ACTION_DIM, OBS_DIM, write_synthetic_demos
 from test_flow_policy import tiny_policy
 
@@ -33,13 +34,8 @@ def trained_rapac(tmp_path, variant="full", steps=3):
     base = copy.deepcopy(policy)
     actor = RAPACActor(policy, RAPACConfig(variant=variant), noise_key="noise")
     rb = sample_buffer(demos, 8, actor.config.train_max_delay, 32, policy.obs_norm, policy.action_norm)
-    optimizer = torch.optim.Adam(actor.trainable_parameters(), 1e-2)
     actor.train()
-    for _ in range(steps):
-        loss = actor.loss(rb.sample())
-        optimizer.zero_grad()
-        loss.backward()
-        optimizer.step()
+    fit(actor.trainable_parameters(), lambda: actor.loss(rb.sample()), steps, 1e-2)
     return actor.eval(), base
 
 

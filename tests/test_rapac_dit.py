@@ -9,6 +9,7 @@ from tensordict import TensorDict
 from rapac_rl.data.samples import sample_buffer
 from rapac_rl.data.task_demos import load_task_demos
 from rapac_rl.policies import DiffusionActor, PendingTokenEncoder, RAPACActor, RAPACConfig
+from fitting import fit
 from robomimic_demos import ACTION_DIM, OBS_DIM, write_tiny_hdf5
 from test_dit_policy import tiny_dit
 
@@ -33,13 +34,8 @@ def trained_dit_rapac(tmp_path, variant="full", steps=3, sampler="ddpm"):
     actor = RAPACActor(policy, RAPACConfig(variant=variant, max_delay=D_MAX), noise_key="noise")
     rb = sample_buffer(demos, 16, actor.config.train_max_delay, 32, policy.obs_norm, policy.action_norm,
                        obs_horizon=2)
-    optimizer = torch.optim.Adam(actor.trainable_parameters(), 1e-2)
     actor.train()
-    for _ in range(steps):
-        loss = actor.loss(rb.sample())
-        optimizer.zero_grad()
-        loss.backward()
-        optimizer.step()
+    fit(actor.trainable_parameters(), lambda: actor.loss(rb.sample()), steps, 1e-2)
     return actor.eval(), base
 
 

@@ -16,11 +16,13 @@ Naive's cells, and smaller scales show how success depends on the correction's g
 from __future__ import annotations
 
 import argparse
+import re
 import shutil
 from pathlib import Path
 
 import torch
 
+from rapac_rl.atomic_files import atomic_write
 from rapac_rl.baselines.a2c2 import a2c2_samples
 from rapac_rl.data import load_demos
 from rapac_rl.policies import load_actor
@@ -43,6 +45,10 @@ def main() -> None:
         data = read_checkpoint(args.checkpoint, kind="a2c2")
     except CheckpointError as error:
         parser.error(str(error))
+    seed_folder = args.checkpoint.resolve().parent.parent.name
+    if args.scaled_head and not re.fullmatch(r"seed\d+", seed_folder):
+        parser.error(f"--scaled-head needs the checkpoint in a <task>/seed<S>/a2c2/ folder, "
+                     f"got {args.checkpoint} (its seed folder is {seed_folder!r})")
     actor = load_actor(args.checkpoint)
     if not 0 <= args.dim < actor.head.config.action_dim:
         parser.error(f"--dim {args.dim} is not an action dimension (0..{actor.head.config.action_dim - 1})")
@@ -70,10 +76,10 @@ def main() -> None:
         last = f"mlp.{len(actor.head.mlp) - 1}"
         for name in (f"{last}.weight", f"{last}.bias"):
             data["state"][name] = data["state"][name] * args.head_scale
-        dest = args.scaled_head / data["task"].replace("/", "_") / args.checkpoint.resolve().parent.parent.name
+        dest = args.scaled_head / data["task"].replace("/", "_") / seed_folder
         base, _ = resolve_base(args.checkpoint, data)
-        (dest / "base").mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(base, dest / "base" / "final.pt")  # where the head's recorded relpath looks
+        with atomic_write(dest / "base" / "final.pt") as tmp:  # where the head's recorded relpath looks
+            shutil.copyfile(base, tmp)
         print(f"wrote {write_checkpoint_data(data, dest / 'a2c2' / 'final.pt')}")
 
 

@@ -31,3 +31,16 @@ def test_reports_the_residual_and_zeroes_a_copy_of_the_head(tmp_path):
     index = torch.zeros(5, 1, dtype=torch.long)
     assert not torch.equal(original.head(obs, action, index), torch.zeros(5, zeroed.head.config.action_dim))
     assert torch.equal(zeroed.head(obs, action, index), torch.zeros(5, zeroed.head.config.action_dim))
+
+
+def test_scaled_head_refuses_a_checkpoint_outside_a_seed_folder(tmp_path):
+    demos = write_synthetic_demos(tmp_path / "demos", episodes=4)
+    common = ["--task", "kinetix/cartpole_thrust", "--demos", demos, "--steps", "2", "--batch-size", "16",
+              "--no-progress"]
+    assert main(["base", *common, "--out", str(tmp_path / "loose" / "base")]) == 0
+    assert main(["a2c2", *common, "--out", str(tmp_path / "loose" / "a2c2"),
+                 "--base", str(tmp_path / "loose" / "base" / "final.pt")]) == 0
+    run = subprocess.run([sys.executable, str(SCRIPT), str(tmp_path / "loose" / "a2c2" / "final.pt"), "--demos", demos,
+                          "--scaled-head", str(tmp_path / "out")], capture_output=True, text=True)
+    assert run.returncode == 2 and "seed folder is 'loose'" in run.stderr
+    assert not (tmp_path / "out").exists()

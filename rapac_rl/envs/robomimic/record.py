@@ -4,6 +4,9 @@ Episode ``k`` (counting kept and dropped ones) is seeded with ``seed + k``; the 
 the next ``k`` in ``data.attrs["next_episode"]``, so rerunning the same command appends
 the missing demos after an interruption. Only successful episodes are kept unless
 ``--keep-failures`` is given. See :mod:`rapac_rl.envs.robomimic.writer` for the layout.
+``--save-record`` also writes the file's action record (each demo's seed and actions,
+:mod:`rapac_rl.envs.robomimic.action_record`), and ``--from-record`` rebuilds the file
+from one by replaying it, bit for bit, instead of running the expert.
 
 Example:
     python -m rapac_rl.envs.robomimic.record --task can --episodes 200 --out demos/can.hdf5
@@ -37,6 +40,7 @@ def record(task: str, episodes: int, out: str | Path, seed: int = 0,
     from tqdm import tqdm
 
     from rapac_rl.envs.robomimic import RobomimicEnv
+    from rapac_rl.envs.robomimic.action_record import write_run_attrs
     from rapac_rl.envs.robomimic.writer import DemoWriter
     from rapac_rl.experts.robomimic import make_expert, run_episode
 
@@ -48,6 +52,11 @@ def record(task: str, episodes: int, out: str | Path, seed: int = 0,
     Path(out).parent.mkdir(parents=True, exist_ok=True)
     with DemoWriter(out, env.env_args) as writer:
         k = int(writer.data.attrs.get("next_episode", 0))
+        recorded = {key: writer.data.attrs[key] for key in ("task", "seed") if key in writer.data.attrs}
+        if len(writer) and recorded != {"task": task, "seed": seed}:
+            raise SystemExit(f"error: {out} holds demos of {recorded or 'an unnamed run'}, not task {task!r} with "
+                             f"--seed {seed}; use another --out")
+        write_run_attrs(writer, task, seed, k)
         bar = tqdm(total=episodes, initial=len(writer), desc=f"{task} demos",
                    disable=not progress)
         while len(writer) < episodes and k < max_attempts:
@@ -58,23 +67,43 @@ def record(task: str, episodes: int, out: str | Path, seed: int = 0,
                            seed=seed + k, success=ep.success)
                 bar.update(1)
             k += 1
-            writer.set_attrs(next_episode=k)
+            write_run_attrs(writer, task, seed, k)
         bar.close()
         return len(writer)
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m rapac_rl.envs.robomimic.record",
+                                     description=__doc__.split("\n")[0])
     parser.add_argument("--task", required=True, choices=("can", "square", "transport"))
-    parser.add_argument("--episodes", type=int, default=200, help="demos to hold")
+    parser.add_argument("--episodes", type=int, help="demos to hold (default: 200, or all of --from-record)")
     parser.add_argument("--out", type=Path, required=True, help="HDF5 file (appended)")
-    parser.add_argument("--seed", type=int, default=0, help="episode k uses seed + k")
-    parser.add_argument("--keep-failures", action="store_true")
+    parser.add_argument("--seed", type=int, default=0,
+                        help="construction seed; episode k uses seed + k (default: %(default)s)")
+    parser.add_argument("--keep-failures", action="store_true", help="keep failed episodes too")
     parser.add_argument("--max-attempts", type=int, default=None,
                         help="episodes to try in total (default 4 x --episodes)")
+    parser.add_argument("--from-record", type=Path, metavar="NPZ",
+                        help="rebuild --out by replaying this action record instead of running the expert")
+    parser.add_argument("--save-record", type=Path, metavar="NPZ", help="afterwards, write --out's action record here")
+    parser.add_argument("--workers", type=int, default=1, help="--from-record: replay processes (default: %(default)s)")
     args = parser.parse_args(argv)
-    n = record(args.task, args.episodes, args.out, args.seed, args.keep_failures,
-               args.max_attempts)
+    if args.from_record:
+        from rapac_rl.envs.robomimic.action_record import load_action_record, replay_action_record
+
+        _, meta = load_action_record(args.from_record)
+        if meta["task"] != args.task:
+            raise SystemExit(f"error: {args.from_record} records {meta['task']!r}, not --task {args.task!r}")
+        try:
+            n = replay_action_record(args.from_record, args.out, workers=args.workers, first=args.episodes)
+        except RuntimeError as error:
+            raise SystemExit(f"error: {error}") from None
+    else:
+        n = record(args.task, args.episodes or 200, args.out, args.seed, args.keep_failures, args.max_attempts)
+    if args.save_record:
+        from rapac_rl.envs.robomimic.action_record import save_action_record
+
+        print(f"action record: {save_action_record(args.out, args.save_record)}")
     print(f"{args.out}: {n} demos")
 
 

@@ -10,6 +10,7 @@ is drawn.
 from __future__ import annotations
 
 import argparse
+import functools
 import sys
 import time
 from pathlib import Path
@@ -49,6 +50,34 @@ def parse_int_list(text: str) -> list[int]:
     return values
 
 
+def parse_sampler(text: str) -> tuple[str, int]:
+    """``"ddpm:100"`` -> ("ddpm", 100)."""
+    name, _, steps = text.partition(":")
+    if name not in ("ddpm", "ddim") or not steps.isdigit() or not 1 <= int(steps) <= 100:
+        raise argparse.ArgumentTypeError(f"expected ddim:<steps> or ddpm:<steps> with 1 <= steps <= 100, got {text!r}")
+    return name, int(steps)
+
+
+def delayed_env(task: str, num_envs: int, action_noise: float, horizon: int, execute: int, delay: int,
+                alignment: str, corrector=None, **env_kwargs):
+    """``task``'s env with ``num_envs`` copies, the method's env-side transforms and the executor.
+
+    A module-level function, so that ``functools.partial`` of it reaches collector workers
+    (``--workers``). RoboMimic's copies are stepped one after the other in this process
+    (``SerialEnv``) unless ``env_kwargs`` say ``parallel=True``: on few cores, processes of
+    their own cost more than they give (``benchmarks/robomimic_cell.py``).
+    """
+    from torchrl.envs import Compose
+
+    from rapac_rl.envs import make_env
+    from rapac_rl.transforms import DelayedActionChunk
+
+    in_process = {"parallel": False} if task.startswith("robomimic/") and num_envs > 1 else {}
+    env = make_env(task, num_envs=num_envs, action_noise=action_noise, **(in_process | env_kwargs))
+    executor = DelayedActionChunk(horizon, execute, delay, alignment=alignment)
+    return env.append_transform(Compose(corrector(), executor) if corrector else executor)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="python -m rapac_rl.eval",
@@ -75,6 +104,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--noise-scale", type=float, default=None,
                         help="learned policies: scale of the sampler's initial noise, 0 for the deterministic "
                         "chunk (default: the task's, 0 on Kinetix, 1 on RoboMimic)")
+    parser.add_argument("--sampler", type=parse_sampler, default=None, metavar="NAME:STEPS",
+                        help="diffusion (RoboMimic) bases: sample with ddim:<steps> or ddpm:<steps> instead of the "
+                        "checkpoint's own sampler; ddpm:100 is the paper's (default: the checkpoint's, ddim:10 for "
+                        "the cpu size)")
     parser.add_argument("--num-envs", type=int, default=25, help="env copies per worker (default: %(default)s)")
     parser.add_argument("--workers", type=int, default=1, help="collector processes; >1 uses MultiSyncCollector (default: %(default)s)")
     parser.add_argument("--threads", type=int, default=1,
@@ -107,10 +140,8 @@ def main(argv: list[str] | None = None) -> int:
         raise SystemExit(f"--delays must lie in 0..execute={args.execute}, got {args.delays}")
 
     import torch
-    from torchrl.envs import Compose
     from tqdm.auto import tqdm
 
-    from rapac_rl.envs import make_env
     from rapac_rl.methods import (
         MethodContext,
         ablation_rows,
@@ -128,7 +159,6 @@ def main(argv: list[str] | None = None) -> int:
         summarize,
     )
     from rapac_rl.rollouts import collect_episodes, success_rate
-    from rapac_rl.transforms import DelayedActionChunk
 
     if args.noise_scale is not None:
         try:
@@ -161,13 +191,10 @@ def main(argv: list[str] | None = None) -> int:
         method = available[name]
         noise = default_action_noise(task) if args.action_noise is None else args.action_noise
         built = method.build(MethodContext(task, seed, args.horizon, args.execute, args.checkpoints,
-                                           noise_scales[task]))
+                                           noise_scales[task], args.sampler))
 
-        def create_env(task=task, noise=noise, delay=delay, built=built):
-            env = make_env(task, num_envs=args.num_envs, action_noise=noise)
-            executor = DelayedActionChunk(args.horizon, args.execute, delay, alignment=built.alignment)
-            return env.append_transform(Compose(built.corrector(), executor) if built.corrector else executor)
-
+        create_env = functools.partial(delayed_env, task, args.num_envs, noise, args.horizon, args.execute, delay,
+                                       built.alignment, built.corrector)
         start = time.time()
         records = collect_episodes(
             create_env, built.actor, args.episodes,
@@ -183,6 +210,7 @@ def main(argv: list[str] | None = None) -> int:
                 "horizon": args.horizon, "execute": args.execute, "action_noise": noise,
                 "noise_scale": noise_scales[task],
                 "description": method.description, "checkpoint": built.checkpoint,
+                **({"sampler": built.sampler} if built.sampler else {}),
                 "seconds": round(time.time() - start, 2),
             }
         )

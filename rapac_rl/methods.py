@@ -12,6 +12,7 @@ corrector placed inside the executor (A2C2), and the checkpoint it came from.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -30,6 +31,8 @@ class BuiltMethod:
     corrector: Callable[[], Transform] | None = field(default=None)
     """Builds, for each env, the transform placed inside the executor, before it: A2C2's per-step
     correction and the observation history the actor reads, where it needs them."""
+    sampler: str | None = None
+    """A diffusion base's sampler as ``"<name>:<steps>"`` (e.g. ``"ddim:10"``); None for other policies."""
 
 
 @dataclass(frozen=True)
@@ -47,6 +50,8 @@ class MethodContext:
     execute: int
     checkpoints: Path
     noise_scale: float = 1.0
+    sampler: tuple[str, int] | None = None
+    """Diffusion bases: replaces the checkpoint's sampler, e.g. ``("ddpm", 100)``."""
 
 
 # ---------------------------------------------------------------- Pendulum (scripted)
@@ -97,10 +102,13 @@ def _learned(trained: str, rtc_mask: str | None = None) -> Callable[[MethodConte
             )
         rtc = RTCConfig(execute=ctx.execute, mask=rtc_mask) if rtc_mask else None
         generator = torch.Generator().manual_seed(ctx.seed)
-        actor = load_actor(path, task=ctx.task, rtc=rtc, generator=generator, noise_scale=ctx.noise_scale)
+        actor = load_actor(path, task=ctx.task, rtc=rtc, generator=generator, noise_scale=ctx.noise_scale,
+                           sampler=ctx.sampler)
         if trained == "a2c2":
             _check_a2c2_noise_scale(actor, ctx.noise_scale)
-        return BuiltMethod(ChunkActor(actor), actor.alignment, str(path), _env_side(actor))
+        schedule = getattr(actor.policy, "schedule", None)
+        sampler = f"{schedule.sampler}:{schedule.inference_steps}" if schedule is not None else None
+        return BuiltMethod(ChunkActor(actor), actor.alignment, str(path), _env_side(actor), sampler)
 
     return build
 
@@ -117,19 +125,22 @@ def _check_a2c2_noise_scale(actor: TensorDictModuleBase, noise_scale: float) -> 
 
 def _env_side(actor: TensorDictModuleBase) -> Callable[[], Transform] | None:
     """What the actor needs before the executor: its observation history and A2C2's correction."""
+    correction = getattr(actor, "correction", None)
     frames = actor.policy.obs_horizon
     if frames == 1:
-        return getattr(actor, "correction", None)
+        return correction
+    return functools.partial(_history_and_correction, frames, actor.observation_key, correction)
 
-    def build() -> Transform:
-        from torchrl.envs import Compose
 
-        from rapac_rl.transforms import ObservationHistory
+def _history_and_correction(frames: int, history_key: str, correction: Callable[[], Transform] | None) -> Transform:
+    """An :class:`~rapac_rl.transforms.ObservationHistory` of ``frames``, then the correction if any
+    (a module-level function, so that collector workers can unpickle it)."""
+    from torchrl.envs import Compose
 
-        history = ObservationHistory(frames, out_key=actor.observation_key)
-        return Compose(history, actor.correction()) if hasattr(actor, "correction") else history
+    from rapac_rl.transforms import ObservationHistory
 
-    return build
+    history = ObservationHistory(frames, out_key=history_key)
+    return Compose(history, correction()) if correction is not None else history
 
 
 LEARNED_METHODS = {

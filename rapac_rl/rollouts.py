@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import functools
 import math
 import pickle
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 
+import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from torchrl.collectors import Collector, MultiSyncCollector
@@ -126,6 +128,8 @@ def collect_episodes(
 
     Returns:
         ``episodes`` records: the first episode of every env copy, then the second, and so on.
+        A copy that has run its share of episodes is no longer stepped where the env honours
+        torchrl's partial steps (:class:`~rapac_rl.transforms.EpisodeBudget`).
 
     Examples:
         >>> from rapac_rl.envs import make_env
@@ -145,6 +149,8 @@ def collect_episodes(
     probe.close(raise_if_closed=False)
     slots = envs_per_worker * num_workers
     frames = steps_per_batch * slots
+    per_slot = math.ceil(episodes / slots)
+    create_env_fn = functools.partial(_budgeted_env, create_env_fn, per_slot)
     if num_workers == 1:
         collector = Collector(
             create_env_fn, policy, frames_per_batch=frames, total_frames=-1,
@@ -152,11 +158,12 @@ def collect_episodes(
         )
     else:
         collector = MultiSyncCollector(
-            [create_env_fn] * num_workers, policy, frames_per_batch=frames, total_frames=-1,
-            auto_register_policy_transforms=False,
+            [create_env_fn] * num_workers, policy_factory=[functools.partial(worker_policy, policy, worker)
+                                                           for worker in range(num_workers)],
+            frames_per_batch=frames, total_frames=-1, auto_register_policy_transforms=False,
         )
     collector.set_seed(seed)
-    reducer = EpisodeReducer(per_slot=math.ceil(episodes / slots))
+    reducer = EpisodeReducer(per_slot=per_slot)
     bar = tqdm(total=reducer.per_slot * slots, desc=description, disable=not progress, leave=False)
     try:
         for batch in collector:
@@ -168,6 +175,39 @@ def collect_episodes(
         collector.shutdown()
     records = sorted(reducer.records, key=lambda r: (r.index, r.slot))
     return records[:episodes]
+
+
+def _budgeted_env(create_env_fn: Callable[[], EnvBase], episodes: int) -> EnvBase:
+    """The env of ``create_env_fn`` with an :class:`~rapac_rl.transforms.EpisodeBudget` of ``episodes`` per copy."""
+    from rapac_rl.transforms import EpisodeBudget
+
+    return create_env_fn().append_transform(EpisodeBudget(episodes))
+
+
+def worker_policy(policy: TensorDictModuleBase | Callable, worker: int) -> TensorDictModuleBase | Callable:
+    """``policy`` as collector worker ``worker`` runs it: each ``torch.Generator`` it holds (the
+    actors' noise) is reseeded to a stream of that worker's own, so that the workers' copies do
+    not draw the same noise; worker 0 keeps the stream it was given.
+
+    Examples:
+        >>> import torch
+        >>> from rapac_rl.policies import FlowMixerConfig, FlowPolicy
+        >>> from rapac_rl.policies.generator_actor import GeneratorActor
+        >>> actor = GeneratorActor(FlowPolicy(FlowMixerConfig(obs_dim=3, action_dim=2)),
+        ...                        generator=torch.Generator().manual_seed(5))
+        >>> [worker_policy(actor, w).generator.initial_seed() for w in (0, 1)]
+        [5, 1000008]
+    """
+    if worker:
+        modules = policy.modules() if isinstance(policy, torch.nn.Module) else ()
+        generators = {id(g): g for g in (getattr(m, "generator", None) for m in modules)
+                      if isinstance(g, torch.Generator)}
+        for generator in generators.values():
+            generator.manual_seed(generator.initial_seed() + WORKER_SEED_STRIDE * worker)
+    return policy
+
+
+WORKER_SEED_STRIDE = 1_000_003
 
 
 def _require_picklable(**objects) -> None:

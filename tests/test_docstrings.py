@@ -48,6 +48,7 @@ MODULES = [
     "rapac_rl.policies.pending_tokens",
     "rapac_rl.policies.ema",
     "rapac_rl.transforms.observation_history",
+    "rapac_rl.transforms.episode_budget",
     "rapac_rl.atomic_files",
 ]
 

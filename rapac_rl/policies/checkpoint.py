@@ -126,9 +126,14 @@ def _family(spec: dict) -> tuple[type, type]:
     return FAMILIES[family]
 
 
-def _policy(data: dict) -> ChunkGenerator:
+def _policy(data: dict, sampler: tuple[str, int] | None = None) -> ChunkGenerator:
     policy = _family(data["spec"])[0].from_spec(data["spec"])
     policy.load_state_dict(data["state"])
+    if sampler is not None:
+        if not hasattr(policy, "use_sampler"):
+            raise CheckpointError(f"sampler={sampler} applies to diffusion bases; this base is a "
+                                  f"{data['spec'].get('family', 'flow')!r} policy")
+        policy.use_sampler(*sampler)
     return policy.eval().requires_grad_(False)
 
 
@@ -174,6 +179,7 @@ def load_actor(
     noise_key=None,
     generator: torch.Generator | None = None,
     noise_scale: float = 1.0,
+    sampler: tuple[str, int] | None = None,
 ) -> GeneratorActor:
     """Rebuilds the actor a checkpoint was trained as, in eval mode.
 
@@ -196,6 +202,9 @@ def load_actor(
             be the same base: same hash).
         rtc: an :class:`~rapac_rl.baselines.RTCConfig` (base checkpoints only).
         noise_key, generator, noise_scale: as :class:`~rapac_rl.policies.GeneratorActor`.
+        sampler: diffusion bases: ``(name, steps)`` replaces the sampler the checkpoint was
+            saved with (:meth:`~rapac_rl.policies.DiffusionPolicy.use_sampler`), e.g.
+            ``("ddpm", 100)``, the paper's.
     """
     data = read_checkpoint(path, task=task)
     kind, keys = data["kind"], {"noise_key": noise_key, "generator": generator, "noise_scale": noise_scale}
@@ -203,14 +212,14 @@ def load_actor(
         raise CheckpointError(f"RTC guides a base policy; {path} is a {kind!r} checkpoint")
     if kind == "base":
         if rtc is None:
-            actor = _family(data["spec"])[1](_policy(data), **keys)
+            actor = _family(data["spec"])[1](_policy(data, sampler), **keys)
         else:
             from rapac_rl.baselines.rtc import RTCActor
 
-            actor = RTCActor(_policy(data), rtc, **keys)
+            actor = RTCActor(_policy(data, sampler), rtc, **keys)
     else:
         _, base_data = resolve_base(path, data, base)
-        policy = _policy(base_data)
+        policy = _policy(base_data, sampler)
         if kind == "rapac":
             from rapac_rl.policies.rapac import RAPACActor, RAPACConfig
 

@@ -6,7 +6,7 @@ seconds to import, so it is imported on the first loss or sample, not with this 
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from functools import cached_property
 from typing import TYPE_CHECKING, Any
 
@@ -116,6 +116,18 @@ class DiffusionPolicy(nn.Module):
         scheduler = self.schedule.scheduler(self.schedule.sampler)
         scheduler.set_timesteps(self.schedule.inference_steps)
         return scheduler
+
+    def use_sampler(self, sampler: str, inference_steps: int) -> DiffusionPolicy:
+        """Samples with ``sampler`` (``"ddpm"`` or ``"ddim"``) in ``inference_steps`` steps from now on; returns self.
+
+        The trained network is the same for both (a DDPM noise predictor): DDIM in fewer
+        steps is the cheaper sampler, DDPM in all ``train_steps`` the paper's.
+        """
+        if not 1 <= inference_steps <= self.schedule.train_steps:
+            raise ValueError(f"inference_steps must lie in 1..{self.schedule.train_steps}, got {inference_steps}")
+        self.schedule = replace(self.schedule, sampler=sampler, inference_steps=inference_steps)
+        self.__dict__.pop("inference_scheduler", None)
+        return self
 
     def fit_normalizers(self, observations: torch.Tensor, actions: torch.Tensor) -> DiffusionPolicy:
         """Fits both normalizers on data ``[..., O]`` and ``[..., A]``; returns self."""

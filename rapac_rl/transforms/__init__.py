@@ -1,9 +1,10 @@
-"""The robot-side executor, its delay models, action noise, and observation histories."""
+"""The robot-side executor, its delay models, action noise, observation histories and episode budgets."""
 
 from rapac_rl.transforms.action_noise import ActionNoise
 from rapac_rl.transforms.delay_models import DelayModel, FixedDelay, TraceDelay, UniformDelay
 from rapac_rl.transforms.delayed_action_chunk import DelayedActionChunk
+from rapac_rl.transforms.episode_budget import EpisodeBudget
 from rapac_rl.transforms.observation_history import ObservationHistory
 
-__all__ = ["ActionNoise", "DelayModel", "DelayedActionChunk", "FixedDelay", "ObservationHistory", "TraceDelay",
+__all__ = ["ActionNoise", "DelayModel", "DelayedActionChunk", "EpisodeBudget", "FixedDelay", "ObservationHistory", "TraceDelay",
            "UniformDelay"]

@@ -1,0 +1,122 @@
+"""Where one RoboMimic evaluation cell spends its time, and the cell's wall time before and after.
+
+``profile``: one cell (a method at one delay) run in this process under ``cProfile``; the
+table splits its time into robosuite's step (its Python OSC controller, MuJoCo's
+``mj_step1``/``mj_step2``, the per-substep observable updates, the observation dict,
+the reward and success checks), robosuite's reset, the torchrl env's own work (the
+observation TensorDict, the success check), the policy (of which the transformer's
+forward passes), the executor, and the rest (collector, batched env, transforms).
+cProfile slows Python code more than MuJoCo's C, so the shares are those of a profiled run.
+
+``compare``: the same cell, timed without the profiler, as ``python -m rapac_rl.eval``
+ran it before (one process stepping ``--num-envs`` env copies in worker processes of
+their own, torchrl's ``ParallelEnv``) and as it runs now (``--workers`` collector
+processes, each stepping its copies in turn in-process, ``SerialEnv``), one after the
+other in this run.
+
+    python benchmarks/robomimic_cell.py profile --task can --episodes 10
+    python benchmarks/robomimic_cell.py compare --task can --episodes 50
+
+Both need a base checkpoint under ``--checkpoints`` (``CHECKPOINTS/robomimic_<task>/seed0/base/final.pt``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import functools
+import pstats
+import time
+
+#: (row, substrings of cProfile's "file:line(function)" keys whose cumulative times add up)
+PROFILE_ROWS = [
+    ("robosuite step", ["robosuite/environments/base.py", "(step)"]),
+    ("  OSC controller (per substep)", ["robosuite/environments/robot_env.py", "(_pre_action)"]),
+    ("  mj_step1 + mj_step2", ["mujoco._functions.mj_step"]),
+    ("  observables (per substep)", ["robosuite/environments/base.py", "(_update_observables)"]),
+    ("  observation dict", ["robosuite/environments/base.py", "(_get_observations)"]),
+    ("  reward, success (post-action)", ["robosuite/environments/base.py", "(_post_action)"]),
+    ("robosuite reset", ["robosuite/environments/base.py", "(reset)"]),
+    ("env: observation TensorDict", ["rapac_rl/envs/robomimic/env.py", "(_output)"]),
+    ("env: success check", ["rapac_rl/envs/robomimic/env.py", "(success)"]),
+    ("policy (ChunkActor)", ["rapac_rl/policies/chunk_actor.py", "(forward)"]),
+    ("  transformer forward passes", ["rapac_rl/policies/dit.py", "(forward)"]),
+    ("executor (DelayedActionChunk)", ["rapac_rl/transforms/delayed_action_chunk.py", "(_step)"]),
+]
+#: rows that do not nest inside one another: the rest of the wall time is torchrl's
+TOP_LEVEL = ("robosuite step", "robosuite reset", "env: observation TensorDict", "env: success check",
+             "policy (ChunkActor)", "executor (DelayedActionChunk)")
+
+
+def run_cell(args, workers: int, num_envs: int, parallel: bool, progress: bool = False) -> tuple[float, list]:
+    """Seconds and episode records of one cell."""
+    from rapac_rl.eval import delayed_env
+    from rapac_rl.methods import LEARNED_METHODS, MethodContext, default_chunking
+    from rapac_rl.rollouts import collect_episodes
+
+    task = f"robomimic/{args.task}"
+    horizon, execute = default_chunking(task)
+    built = LEARNED_METHODS[args.method].build(MethodContext(task, 0, horizon, execute, args.checkpoints, 1.0))
+    create_env = functools.partial(delayed_env, task, num_envs, 0.0, horizon, execute, args.delay,
+                                   built.alignment, built.corrector, parallel=parallel)
+    start = time.perf_counter()
+    records = collect_episodes(create_env, built.actor, args.episodes, num_workers=workers, progress=progress)
+    return time.perf_counter() - start, records
+
+
+def summary(records: list) -> str:
+    rate = sum(bool(r.success) for r in records) / len(records)
+    return f"success {rate:.2f}, mean length {sum(r.length for r in records) / len(records):.0f} steps"
+
+
+def profile(args) -> None:
+    import torch
+
+    torch.set_num_threads(1)
+    profiler = cProfile.Profile()
+    profiler.enable()
+    seconds, records = run_cell(args, 1, args.num_envs, parallel=False, progress=True)
+    profiler.disable()
+    stats = pstats.Stats(profiler).stats
+    cumulative = {row: sum(entry[3] for key, entry in stats.items()
+                           if all(part in f"{key[0]}:{key[1]}({key[2]})" for part in parts))
+                  for row, parts in PROFILE_ROWS}
+    steps = sum(r.length for r in records)
+    print(f"robomimic/{args.task} {args.method} d={args.delay}: {len(records)} episodes, {steps} control steps kept, "
+          f"{args.num_envs} copies in this process, {seconds:.1f} s under cProfile ({summary(records)})")
+    print(f"{'part':34s} {'seconds':>8s} {'share':>6s}")
+    for row, _ in PROFILE_ROWS:
+        print(f"{row:34s} {cumulative[row]:8.1f} {cumulative[row] / seconds:6.1%}")
+    rest = seconds - sum(cumulative[row] for row in TOP_LEVEL)
+    print(f"{'rest (collector, batched env, transforms)':34s} {rest:8.1f} {rest / seconds:6.1%}")
+
+
+def compare(args) -> None:
+    before, old = run_cell(args, 1, 5, parallel=True)
+    print(f"before: 1 process, 5 copies in ParallelEnv workers: {before:6.1f} s ({summary(old)})", flush=True)
+    after, new = run_cell(args, args.workers, args.num_envs, parallel=False)
+    print(f"after:  {args.workers} collector workers x {args.num_envs} copies in SerialEnv: {after:6.1f} s "
+          f"({summary(new)})")
+    print(f"speed-up {before / after:.2f}x; {args.episodes} episodes per cell")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(prog="python benchmarks/robomimic_cell.py",
+                                     description=__doc__.split("\n\n")[0])
+    parser.add_argument("mode", choices=("profile", "compare"))
+    parser.add_argument("--task", default="can", choices=("can", "square", "transport"))
+    parser.add_argument("--method", default="naive", help="a learned method of python -m rapac_rl.eval (default: naive)")
+    parser.add_argument("--delay", type=int, default=0)
+    parser.add_argument("--episodes", type=int, default=50)
+    parser.add_argument("--num-envs", type=int, default=5, help="env copies per process (default: %(default)s)")
+    parser.add_argument("--workers", type=int, default=2, help="compare: collector processes after (default: %(default)s)")
+    parser.add_argument("--checkpoints", default="checkpoints")
+    args = parser.parse_args()
+    from pathlib import Path
+
+    args.checkpoints = Path(args.checkpoints)
+    profile(args) if args.mode == "profile" else compare(args)
+
+
+if __name__ == "__main__":
+    main()

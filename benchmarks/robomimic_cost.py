@@ -1,4 +1,4 @@
-"""Where one RoboMimic evaluation cell spends its time, and the cell's wall time before and after.
+"""Where one RoboMimic evaluation cell and one training step spend their time, and a cell's wall time before and after.
 
 ``profile``: one cell (a method at one delay) run in this process under ``cProfile``; the
 table splits its time into robosuite's step (its Python OSC controller, MuJoCo's
@@ -14,10 +14,17 @@ their own, torchrl's ``ParallelEnv``) and as it runs now (``--workers`` collecto
 processes, each stepping its copies in turn in-process, ``SerialEnv``), one after the
 other in this run.
 
-    python benchmarks/robomimic_cell.py profile --task can --episodes 10
-    python benchmarks/robomimic_cell.py compare --task can --episodes 50
+``train``: one optimizer step of the base (the ``cpu``-size diffusion transformer) on the
+task's demonstrations, split into drawing the batch from the replay buffer, the loss's
+forward pass, the backward pass, the AdamW step and the EMA update, at a few batch sizes
+and torch thread counts.
 
-Both need a base checkpoint under ``--checkpoints`` (``CHECKPOINTS/robomimic_<task>/seed0/base/final.pt``).
+    python benchmarks/robomimic_cost.py profile --task can --episodes 10
+    python benchmarks/robomimic_cost.py compare --task can --episodes 50
+    python benchmarks/robomimic_cost.py train --task can --demos data/robomimic/can.hdf5
+
+``profile`` and ``compare`` need a base checkpoint under ``--checkpoints``
+(``CHECKPOINTS/robomimic_<task>/seed0/base/final.pt``).
 """
 
 from __future__ import annotations
@@ -100,10 +107,55 @@ def compare(args) -> None:
     print(f"speed-up {before / after:.2f}x; {args.episodes} episodes per cell")
 
 
+def train(args) -> None:
+    import torch
+
+    from rapac_rl.data.samples import sample_buffer
+    from rapac_rl.data.task_demos import load_task_demos
+    from rapac_rl.policies import DiffusionPolicy
+    from rapac_rl.policies.ema import EMA
+
+    demos, _ = load_task_demos(args.demos)
+    print(f"robomimic/{args.task} base 'cpu', {demos.shape[0]:,} demo steps; seconds per step, median of {args.steps}")
+    columns = ("sample", "forward", "backward", "AdamW", "EMA")
+    print(f"{'threads':>8s}{'batch':>8s}" + "".join(f"{name:>9s}" for name in (*columns, "step")))
+    for threads in args.threads:
+        torch.set_num_threads(threads)
+        for batch_size in args.batch_sizes:
+            generator = torch.Generator().manual_seed(0)
+            policy = DiffusionPolicy.named("cpu", obs_dim=demos["observation"].shape[-1],
+                                           action_dim=demos["action"].shape[-1], horizon=16)
+            policy.fit_normalizers(demos["observation"], demos["action"])
+            buffer = sample_buffer(demos, 16, 0, batch_size, policy.obs_norm, policy.action_norm, generator,
+                                   obs_horizon=policy.obs_horizon)
+            optimizer = torch.optim.AdamW(policy.parameters(), lr=1e-4, weight_decay=1e-3)
+            ema = EMA(list(policy.parameters()))
+            parts = {name: [] for name in columns}
+            for step in range(args.steps + 2):
+                clock = [time.perf_counter()]
+                batch = buffer.sample()
+                clock.append(time.perf_counter())
+                loss = policy.loss(batch["observation"], batch["target", "actions"], generator=generator)
+                clock.append(time.perf_counter())
+                optimizer.zero_grad(set_to_none=True)
+                loss.backward()
+                clock.append(time.perf_counter())
+                optimizer.step()
+                clock.append(time.perf_counter())
+                ema.update()
+                clock.append(time.perf_counter())
+                if step >= 2:  # the first steps warm the allocator up
+                    for name, start, end in zip(parts, clock, clock[1:]):
+                        parts[name].append(end - start)
+            median = {name: sorted(t)[len(t) // 2] for name, t in parts.items()}
+            print(f"{threads:8d}{batch_size:8d}" + "".join(f"{median[n]:9.3f}" for n in columns)
+                  + f"{sum(median.values()):9.3f}", flush=True)
+
+
 def main() -> None:
-    parser = argparse.ArgumentParser(prog="python benchmarks/robomimic_cell.py",
+    parser = argparse.ArgumentParser(prog="python benchmarks/robomimic_cost.py",
                                      description=__doc__.split("\n\n")[0])
-    parser.add_argument("mode", choices=("profile", "compare"))
+    parser.add_argument("mode", choices=("profile", "compare", "train"))
     parser.add_argument("--task", default="can", choices=("can", "square", "transport"))
     parser.add_argument("--method", default="naive", help="a learned method of python -m rapac_rl.eval (default: naive)")
     parser.add_argument("--delay", type=int, default=0)
@@ -111,11 +163,19 @@ def main() -> None:
     parser.add_argument("--num-envs", type=int, default=5, help="env copies per process (default: %(default)s)")
     parser.add_argument("--workers", type=int, default=2, help="compare: collector processes after (default: %(default)s)")
     parser.add_argument("--checkpoints", default="checkpoints")
+    parser.add_argument("--demos", help="train: the task's demonstrations (HDF5)")
+    parser.add_argument("--steps", type=int, default=10, help="train: timed steps per setting (default: %(default)s)")
+    parser.add_argument("--batch-sizes", type=lambda t: [int(b) for b in t.split(",")], default=[128, 256],
+                        help="train: comma-separated (default: 128,256)")
+    parser.add_argument("--threads", type=lambda t: [int(b) for b in t.split(",")], default=[1, 2],
+                        help="train: torch thread counts, comma-separated (default: 1,2)")
     args = parser.parse_args()
     from pathlib import Path
 
     args.checkpoints = Path(args.checkpoints)
-    profile(args) if args.mode == "profile" else compare(args)
+    if args.mode == "train" and not args.demos:
+        parser.error("train needs --demos")
+    {"profile": profile, "compare": compare, "train": train}[args.mode](args)
 
 
 if __name__ == "__main__":

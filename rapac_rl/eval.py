@@ -1,56 +1,65 @@
 """``python -m rapac_rl.eval``: success rate versus inference delay, from delayed rollouts.
 
-Every cell (task, method, delay, seed, noise scale) runs ``--episodes`` episodes through
+Every cell (task, method, delay, seed) runs ``--episodes`` episodes through
 ``DelayedActionChunk`` with torchrl collectors and is appended to ``OUT/results.json`` as
-soon as it finishes; a rerun skips finished cells. A table (mean +- std across seeds, and
-with several tasks their equal-weight mean) is printed and ``OUT/success_vs_delay.png``
-is drawn.
+soon as it finishes. A rerun reuses a stored cell only when everything that determines its
+numbers is the same (:data:`rapac_rl.results.IDENTITY`: the settings, the protocol version
+and the content hash of every checkpoint it loads); cells made with other settings stay
+beside the new ones. A table (mean [standard error], +- std across seeds when there are
+several, and with several tasks their equal-weight mean) is printed and
+``OUT/success_vs_delay.png`` is drawn.
 """
 
 from __future__ import annotations
 
 import argparse
+import shlex
 import sys
+import tempfile
 import time
+from collections import Counter
+from dataclasses import dataclass
 from pathlib import Path
+
+from rapac_rl.arguments import ArgumentParser, int_list, positive_int
+from rapac_rl.methods import LEARNED_METHODS, PENDULUM_METHODS
 
 DEFAULT_TASK = "kinetix/cartpole_thrust"
 DEFAULT_CHECKPOINTS = Path("pretrained")
 """The small checkpoint set shipped with the repository (one training seed on the default task)."""
+
+parse_int_list = int_list
 
 
 def parse_tasks(text: str) -> list[str]:
     """``"kinetix/a,kinetix/b"`` -> both; ``"kinetix/all"`` -> the 12 Kinetix levels."""
     from rapac_rl.envs import list_envs
 
+    known = list_envs()
     tasks: list[str] = []
     for name in filter(None, text.split(",")):
         if name.endswith("/all"):
-            family = [t for t in list_envs() if t.startswith(name[: -len("all")])]
+            family = [t for t in known if t.startswith(name[: -len("all")])]
             if not family:
-                raise argparse.ArgumentTypeError(f"no tasks in family {name!r}")
+                raise argparse.ArgumentTypeError(f"no tasks in family {name!r}; known: {_families(known)}")
             tasks += family
-        else:
+        elif name in known:
             tasks.append(name)
+        else:
+            same_family = [t for t in known if t.partition("/")[0] == name.partition("/")[0]]
+            raise argparse.ArgumentTypeError(
+                f"unknown task {name!r}; known: {', '.join(same_family or known)}")
     if not tasks:
         raise argparse.ArgumentTypeError(f"no task in {text!r}")
     return list(dict.fromkeys(tasks))
 
 
-def parse_int_list(text: str) -> list[int]:
-    """``"0-4"`` -> [0, 1, 2, 3, 4]; ``"0,2,5"`` -> [0, 2, 5]."""
-    values: list[int] = []
-    try:
-        for part in text.split(","):
-            lo, sep, hi = part.partition("-")
-            values += list(range(int(lo), int(hi) + 1)) if sep else [int(lo)]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected integers like '0-4' or '0,2,4', got {text!r}") from None
-    return values
+def _families(names: list[str]) -> str:
+    return ", ".join(f"{f}/all" for f in dict.fromkeys(n.partition("/")[0] for n in names))
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = ArgumentParser(
         prog="python -m rapac_rl.eval",
         description=__doc__.split("\n\n")[0] + "\n\nWith no arguments: Naive, RTC, A2C2 and RAPAC-DP "
         f"on {DEFAULT_TASK} from the shipped checkpoints ({DEFAULT_CHECKPOINTS}/), d = 0..4, 200 episodes "
@@ -58,26 +67,32 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("--task", type=parse_tasks, default=[DEFAULT_TASK],
-                        help=f"environment name(s), comma-separated; kinetix/all is the 12 levels (default: {DEFAULT_TASK})")
+                        help="environment name(s), comma-separated: gym/Pendulum-v1, kinetix/<level> "
+                        "(kinetix/all: the 12 levels) or robomimic/can|square|transport "
+                        f"(default: {DEFAULT_TASK})")
     parser.add_argument("--methods", default=None,
-                        help="comma-separated methods (default: the task's main comparison: naive,rtc,a2c2,rapac; "
-                        "naive,pending-aware,response-blind on gym/Pendulum-v1)")
-    parser.add_argument("--delays", type=parse_int_list, default=parse_int_list("0-4"), help="delays in control steps, e.g. 0-4 (default: 0-4)")
-    parser.add_argument("--seeds", type=parse_int_list, default=[0],
-                        help="seeds, e.g. 0,1,2: the training seed of learned methods' checkpoints, and the "
-                        "rollout seed (default: 0)")
-    parser.add_argument("--episodes", type=int, default=200, help="episodes per cell (default: %(default)s)")
-    parser.add_argument("--horizon", type=int, default=None, help="chunk length H (default: 16 on RoboMimic, else 8)")
-    parser.add_argument("--execute", type=int, default=None,
-                        help="steps between requests K (default: 8 on RoboMimic, else 4)")
+                        help=f"comma-separated methods; learned tasks: {','.join(LEARNED_METHODS)} (default: "
+                        f"naive,rtc,a2c2,rapac); gym/Pendulum-v1: {','.join(PENDULUM_METHODS)} (default: all)")
+    parser.add_argument("--delays", type=int_list, default=int_list("0-4"),
+                        help="delays d in control steps, each in 0..K (--execute), e.g. 0-4 or 0,2,4 (default: 0-4)")
+    parser.add_argument("--seeds", type=int_list, default=[0],
+                        help="non-negative seeds, e.g. 0,1,2 or 0-2: the training seed of learned methods' "
+                        "checkpoints (as python -m rapac_rl.train --seed), and the rollout seed (default: 0)")
+    parser.add_argument("--episodes", type=positive_int, default=200, help="episodes per cell, >= 1 (default: %(default)s)")
+    parser.add_argument("--horizon", type=positive_int, default=None,
+                        help="chunk length H, >= K (default: 16 on RoboMimic, else 8)")
+    parser.add_argument("--execute", type=positive_int, default=None,
+                        help="steps between requests K, 1..H (default: 8 on RoboMimic, else 4)")
     parser.add_argument("--action-noise", type=float, default=None,
-                        help="std of noise on executed actions (default: the task's, 0.3 on Pendulum, 0.1 on Kinetix as in RTC)")
+                        help="std >= 0 of noise on executed actions (default: the task's, 0.3 on Pendulum, "
+                        "0.1 on Kinetix as in RTC, 0 on RoboMimic)")
     parser.add_argument("--noise-scale", type=float, default=None,
-                        help="learned policies: scale of the sampler's initial noise, 0 for the deterministic "
+                        help="learned policies: scale >= 0 of the sampler's initial noise, 0 for the deterministic "
                         "chunk (default: the task's, 0 on Kinetix, 1 on RoboMimic)")
-    parser.add_argument("--num-envs", type=int, default=25, help="env copies per worker (default: %(default)s)")
-    parser.add_argument("--workers", type=int, default=1, help="collector processes; >1 uses MultiSyncCollector (default: %(default)s)")
-    parser.add_argument("--threads", type=int, default=1,
+    parser.add_argument("--num-envs", type=positive_int, default=25, help="env copies per worker (default: %(default)s)")
+    parser.add_argument("--workers", type=positive_int, default=1,
+                        help="collector processes; >1 uses MultiSyncCollector (default: %(default)s)")
+    parser.add_argument("--threads", type=positive_int, default=1,
                         help="torch CPU threads per process (default: %(default)s; more threads than free cores "
                         "slows small policies down many times over)")
     parser.add_argument("--out", type=Path, default=None,
@@ -86,120 +101,266 @@ def build_parser() -> argparse.ArgumentParser:
                         help="trained policies, as CHECKPOINTS/<task>/seed<s>/<trained>/final.pt; python -m "
                         "rapac_rl.train writes them under checkpoints/ in docs/results (default: %(default)s, "
                         "the shipped set)")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="run every cell again, replacing the stored records of the same cells")
     parser.add_argument("--ablation", action="store_true",
                         help="run the cumulative variants of the paper's Table I instead of --methods and print that table")
     return parser
 
 
-def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    if args.episodes < 1:
-        raise SystemExit(f"--episodes must be >= 1, got {args.episodes}")
+@dataclass
+class Plan:
+    """What a checked command runs: its cells (identity entries of each), where, and how."""
+
+    tasks: list[str]
+    methods: list[str]
+    cells: list[dict]
+    out: Path
+    args: argparse.Namespace
+    finished: int = 0
+    """Cells run and stored by this command so far."""
+
+
+def fail(message: str) -> SystemExit:
+    """The one-line error every bad input ends with (exit status 1, no traceback)."""
+    return SystemExit(f"error: {message}")
+
+
+def resolve_chunking(args: argparse.Namespace) -> None:
+    """Fills in H and K from the tasks' defaults and checks 0 <= d <= K <= H."""
     from rapac_rl.methods import default_chunking
 
     chunking = {default_chunking(t) for t in args.task}
     if len(chunking) > 1 and (args.horizon is None or args.execute is None):
-        raise SystemExit(f"--task mixes tasks with different chunk defaults {sorted(chunking)}; pass --horizon and --execute")
+        raise fail(f"--task mixes tasks with different chunk defaults {sorted(chunking)}; pass --horizon and --execute")
     horizon, execute = default_chunking(args.task[0])
     args.horizon = horizon if args.horizon is None else args.horizon
     args.execute = execute if args.execute is None else args.execute
-    if max(args.delays) > args.execute or min(args.delays) < 0:
-        raise SystemExit(f"--delays must lie in 0..execute={args.execute}, got {args.delays}")
+    if args.execute > args.horizon:
+        raise fail(f"--execute K={args.execute} must be at most --horizon H={args.horizon} "
+                   "(a request every K steps consumes K actions of an H-action chunk)")
+    if max(args.delays) > args.execute:
+        raise fail(f"--delays must lie in 0..execute={args.execute}, got {args.delays}")
 
-    import torch
-    from torchrl.envs import Compose
-    from tqdm.auto import tqdm
 
-    from rapac_rl.envs import make_env
-    from rapac_rl.methods import (
-        MethodContext,
-        ablation_rows,
-        default_action_noise,
-        default_methods,
-        default_noise_scale,
-        methods_for,
-    )
+def resolve_noise(args: argparse.Namespace) -> None:
+    """Checks --noise-scale and --action-noise (the per-task defaults are filled in per cell)."""
     from rapac_rl.policies.generator_actor import check_noise_scale
-    from rapac_rl.results import (
-        ResultStore,
-        format_ablation_table,
-        format_table,
-        plot_success_vs_delay,
-        summarize,
-    )
-    from rapac_rl.rollouts import collect_episodes, success_rate
-    from rapac_rl.transforms import DelayedActionChunk
 
     if args.noise_scale is not None:
         try:
             check_noise_scale(args.noise_scale)
         except ValueError as error:
-            raise SystemExit(f"error: --noise-scale: {error}") from None
-    torch.set_num_threads(args.threads)
+            raise fail(f"--noise-scale: {error}") from None
+    if args.action_noise is not None and not args.action_noise >= 0:
+        raise fail(f"--action-noise must be >= 0, got {args.action_noise}")
+
+
+def resolve_methods(args: argparse.Namespace) -> list[str]:
+    """The method ids to run, checked against the tasks' methods."""
+    from rapac_rl.methods import ablation_rows, default_methods, methods_for
+
     tasks = args.task
     available = methods_for(tasks[0])
     if any(methods_for(t) is not available for t in tasks):
-        raise SystemExit(f"--task mixes tasks with different method sets: {tasks}")
+        raise fail(f"--task mixes tasks with different method sets: {tasks}")
     if args.ablation:
-        names = [m for _, m in ablation_rows(tasks[0])]
-    elif args.methods:
-        names = [m for m in args.methods.split(",") if m]
-    else:
-        names = default_methods(tasks[0])
+        if len(args.delays) < 2:
+            raise fail(f"--ablation needs at least two delays, got {args.delays}")
+        return [m for _, m in ablation_rows(tasks[0])]
+    names = [m for m in args.methods.split(",") if m] if args.methods else default_methods(tasks[0])
     unknown = [m for m in names if m not in available]
     if unknown:
-        raise SystemExit(f"unknown method(s) {unknown} for {tasks[0]}; available: {sorted(available)}")
+        raise fail(f"unknown method(s) {unknown} for {tasks[0]}; available: {', '.join(available)}")
+    return list(dict.fromkeys(names))
+
+
+def output_folder(args: argparse.Namespace) -> Path:
+    """``--out``, or the default folder of the tasks, checked to be writable."""
+    tasks = args.task
     out = args.out or Path("runs/eval") / (
         tasks[0].replace("/", "_") if len(tasks) == 1 else f"{tasks[0].split('/')[0]}_{len(tasks)}tasks")
-    store = ResultStore(out / "results.json")
-    cells = [(t, m, d, s) for t in tasks for s in args.seeds for m in names for d in args.delays]
-    noise_scales = {t: default_noise_scale(t) if args.noise_scale is None else args.noise_scale for t in tasks}
-    todo = [c for c in cells
-            if not store.has(task=c[0], method=c[1], delay=c[2], seed=c[3], noise_scale=noise_scales[c[0]])]
-    print(f"{', '.join(tasks)}: {len(cells)} cells, {len(cells) - len(todo)} already in {store.path}")
-    for task, name, delay, seed in tqdm(todo, desc="cells"):
-        method = available[name]
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        tempfile.TemporaryFile(dir=out).close()
+    except OSError as error:
+        raise fail(f"--out {out}: cannot write there ({error.strerror or error})") from None
+    return out
+
+
+def checkpoint_hashes(args: argparse.Namespace, methods: list[str]) -> dict[tuple, dict[str, str]]:
+    """Per (task, seed, trained checkpoint): the SHA-256 of every file loading it reads.
+
+    Every checkpoint the command needs is checked here, before any rollout; all the missing or
+    unusable ones are reported together.
+    """
+    from rapac_rl.methods import MethodContext, checkpoint_path, methods_for
+    from rapac_rl.policies.checkpoint import CheckpointError, file_hash, loaded_files
+
+    hashes, problems = {}, []
+    for task in args.task:
+        trained = dict.fromkeys(methods_for(task)[m].trained for m in methods)
+        for seed in args.seeds:
+            for name in filter(None, trained):
+                path = checkpoint_path(MethodContext(task, seed, args.horizon, args.execute, args.checkpoints), name)
+                try:
+                    hashes[(task, seed, name)] = {str(f): file_hash(f) for f in loaded_files(path, task=task)}
+                except FileNotFoundError:
+                    problems.append(f"{path} is missing")
+                except CheckpointError as error:
+                    problems.append(str(error))
+    if problems:
+        raise fail(f"{len(problems)} checkpoint(s) cannot be used: {'; '.join(problems)}. Train them with "
+                   "python -m rapac_rl.train (docs/results/kinetix.md) or pass --checkpoints DIR")
+    return hashes
+
+
+def plan(args: argparse.Namespace) -> Plan:
+    """Checks everything the command needs before the first rollout and lists its cells."""
+    from rapac_rl.methods import MethodContext, checkpoint_path, default_action_noise, default_noise_scale, methods_for
+    from rapac_rl.results import PROTOCOL
+
+    resolve_chunking(args)
+    resolve_noise(args)
+    methods = resolve_methods(args)
+    out = output_folder(args)
+    hashes = checkpoint_hashes(args, methods)
+    cells = []
+    for task in args.task:
         noise = default_action_noise(task) if args.action_noise is None else args.action_noise
-        built = method.build(MethodContext(task, seed, args.horizon, args.execute, args.checkpoints,
-                                           noise_scales[task]))
+        scale = default_noise_scale(task) if args.noise_scale is None else args.noise_scale
+        for seed in args.seeds:
+            for name in methods:
+                trained = methods_for(task)[name].trained
+                ctx = MethodContext(task, seed, args.horizon, args.execute, args.checkpoints)
+                for delay in args.delays:
+                    cells.append({
+                        "task": task, "method": name, "delay": delay, "seed": seed, "episodes": args.episodes,
+                        "horizon": args.horizon, "execute": args.execute, "action_noise": noise,
+                        "noise_scale": scale, "num_envs": args.num_envs, "workers": args.workers,
+                        "protocol": PROTOCOL, "checkpoints": hashes.get((task, seed, trained), {}),
+                        "checkpoint": str(checkpoint_path(ctx, trained)) if trained else None,
+                    })
+    return Plan(args.task, methods, cells, out, args)
 
-        def create_env(task=task, noise=noise, delay=delay, built=built):
-            env = make_env(task, num_envs=args.num_envs, action_noise=noise)
-            executor = DelayedActionChunk(args.horizon, args.execute, delay, alignment=built.alignment)
-            return env.append_transform(Compose(built.corrector(), executor) if built.corrector else executor)
 
-        start = time.time()
-        records = collect_episodes(
-            create_env, built.actor, args.episodes,
-            num_workers=args.workers, seed=seed, description=f"{task} {name} d={delay} seed={seed}",
-        )
-        rate, se = success_rate(records)
-        store.add(
-            {
-                "task": task, "method": name, "delay": delay, "seed": seed,
-                "episodes": len(records), "success_rate": rate, "success_se": se,
-                "mean_return": sum(r.episode_return for r in records) / len(records),
-                "starved_steps": sum(r.starved_steps for r in records),
-                "horizon": args.horizon, "execute": args.execute, "action_noise": noise,
-                "noise_scale": noise_scales[task],
-                "description": method.description, "checkpoint": built.checkpoint,
-                "seconds": round(time.time() - start, 2),
-            }
-        )
-    wanted = [r for r in store.records if r["task"] in tasks and r["method"] in names
-              and r["delay"] in args.delays and r["seed"] in args.seeds
-              and store.field(r, "noise_scale") == noise_scales[r["task"]]]
-    summary = summarize(wanted)
-    print(format_table(summary, args.delays))
+def describe_store(store, cells: list[dict], todo: list[dict]) -> None:
+    """Says what of the store is reused, what is kept beside, and how to proceed."""
+    from rapac_rl.results import is_legacy
+
+    reused = [r for c in cells if c not in todo and (r := store.find(c)) is not None]
+    print(f"{', '.join(dict.fromkeys(c['task'] for c in cells))}: {len(cells)} cells, "
+          f"{len(reused)} already in {store.path}")
+    legacy = sum(map(is_legacy, reused))
+    if legacy:
+        print(f"  {legacy} of them are records from before protocol 2 and checkpoint hashes, reused since the "
+              "settings they store, the defaults of their time and the checkpoint file they name are this "
+              "command's (docs/eval.md, 'Cell identity'); --overwrite runs them again")
+    differ = Counter(name for c in todo for _, names in store.variants(c) for name in names)
+    if differ:
+        listed = ", ".join(f"{name} ({n})" for name, n in differ.most_common())
+        print(f"  stored cells of the same task, method, delay and seed differ in {listed}: they are kept, "
+              "and these cells run anew beside them (another --out keeps them apart)")
+
+
+def run_cell(cell: dict, args: argparse.Namespace) -> dict:
+    """Runs one cell's episodes; returns its record."""
+    from torchrl.envs import Compose
+
+    from rapac_rl.envs import make_env
+    from rapac_rl.methods import MethodContext, methods_for
+    from rapac_rl.rollouts import collect_episodes, success_rate
+    from rapac_rl.transforms import DelayedActionChunk
+
+    task, delay, seed = cell["task"], cell["delay"], cell["seed"]
+    method = methods_for(task)[cell["method"]]
+    built = method.build(MethodContext(task, seed, args.horizon, args.execute, args.checkpoints, cell["noise_scale"]))
+
+    def create_env(task=task, noise=cell["action_noise"], delay=delay, built=built):
+        env = make_env(task, num_envs=args.num_envs, action_noise=noise)
+        executor = DelayedActionChunk(args.horizon, args.execute, delay, alignment=built.alignment)
+        return env.append_transform(Compose(built.corrector(), executor) if built.corrector else executor)
+
+    start = time.time()
+    records = collect_episodes(create_env, built.actor, args.episodes, num_workers=args.workers, seed=seed,
+                               description=f"{task} {method.name} d={delay} seed={seed}")
+    rate, se = success_rate(records)
+    return cell | {
+        "success_rate": rate, "success_se": se,
+        "mean_return": sum(r.episode_return for r in records) / len(records),
+        "starved_steps": sum(r.starved_steps for r in records),
+        "description": method.description, "seconds": round(time.time() - start, 2),
+    }
+
+
+def run_cells(work: Plan, store, todo: list[dict]) -> None:
+    """Runs and stores the cells of ``todo`` one after the other (``work.finished`` counts them)."""
+    from rapac_rl.progress import progress_bar
+
+    if not todo:
+        return
+    bar = progress_bar(len(todo), "cells")
+    for cell in todo:
+        store.add(run_cell(cell, work.args))
+        work.finished += 1
+        bar.update(1)
+    bar.close()
+
+
+def interrupted(work: Plan, store, todo: list[dict], argv: list[str]) -> str:
+    """The line a Ctrl-C ends with: what is saved, and the command that goes on."""
+    saved = len(work.cells) - len(todo) + work.finished
+    rest = [a for a in argv if a != "--overwrite"]
+    again = " (without --overwrite, so the cells it already ran again are kept)" if len(rest) < len(argv) else ""
+    return (f"interrupted: {saved} of {len(work.cells)} cells are saved in {store.path}; "
+            f"resume with{again}: {shlex.join(['python', '-m', 'rapac_rl.eval', *rest])}")
+
+
+def report(work: Plan, store) -> None:
+    """Prints the table (and Table I with --ablation) and draws the plot of the plan's cells."""
+    from rapac_rl.methods import ablation_rows, methods_for
+    from rapac_rl.results import format_ablation_table, format_table, plot_success_vs_delay, summarize
+
+    args = work.args
+    records = [store.find(c) for c in work.cells]
+    labels = {m: methods_for(work.tasks[0])[m].label for m in work.methods}
+    summary = summarize(records)
+    print(format_table(summary, args.delays, labels))
     if args.ablation:
         delays = sorted(args.delays)
         low, high = delays[: (len(delays) + 1) // 2], delays[(len(delays) + 1) // 2 :]
-        if not high:
-            raise SystemExit(f"--ablation needs at least two delays, got {delays}")
-        print(format_ablation_table(wanted, ablation_rows(tasks[0]), low, high, sorted({delays[0], low[-1], delays[-1]})))
-    plot = out / "success_vs_delay.png"
-    plot_success_vs_delay(summary, plot, f"H={args.horizon}, K={args.execute}")
+        print(format_ablation_table(records, ablation_rows(work.tasks[0]), low, high,
+                                    sorted({delays[0], low[-1], delays[-1]})))
+    plot = work.out / "success_vs_delay.png"
+    plot_success_vs_delay(summary, plot, plot_title(records), labels)
     print(f"results: {store.path}\nplot: {plot}")
+
+
+def plot_title(records: list[dict]) -> str:
+    first, seeds = records[0], len({r["seed"] for r in records})
+    return (f"Success rate vs inference delay\nchunks of H = {first['horizon']} actions, a request every "
+            f"K = {first['execute']} steps; {seeds} seed{'s' * (seeds > 1)} x {first['episodes']} episodes; "
+            "bars: standard error")
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    args = build_parser().parse_args(argv)
+    import torch
+
+    from rapac_rl.results import ResultStore
+
+    torch.set_num_threads(args.threads)
+    work = plan(args)
+    store = ResultStore(work.out / "results.json")
+    todo = list(work.cells) if args.overwrite else [c for c in work.cells if store.find(c) is None]
+    describe_store(store, work.cells, todo)
+    try:
+        run_cells(work, store, todo)
+    except KeyboardInterrupt:
+        print("\n" + interrupted(work, store, todo, argv), file=sys.stderr)
+        return 130
+    report(work, store)
     return 0
 
 

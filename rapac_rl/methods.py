@@ -15,19 +15,21 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from tensordict.nn import TensorDictModuleBase
-from torchrl.envs import Transform
+if TYPE_CHECKING:  # the command's --help lists the methods without importing torch
+    from tensordict.nn import TensorDictModuleBase
+    from torchrl.envs import Transform
 
 
 @dataclass
 class BuiltMethod:
     """Everything a rollout of one method needs."""
 
-    actor: TensorDictModuleBase
+    actor: "TensorDictModuleBase"
     alignment: str
     checkpoint: str | None = None
-    corrector: Callable[[], Transform] | None = field(default=None)
+    corrector: "Callable[[], Transform] | None" = field(default=None)
     """Builds, for each env, the transform placed inside the executor, before it: A2C2's per-step
     correction and the observation history the actor reads, where it needs them."""
 
@@ -35,8 +37,13 @@ class BuiltMethod:
 @dataclass(frozen=True)
 class Method:
     name: str
+    """The id the command line and the results use."""
+    label: str
+    """The name tables and plots show."""
     description: str
     build: Callable[["MethodContext"], BuiltMethod]
+    trained: str | None = None
+    """The checkpoint it loads (``CHECKPOINTS/<task>/seed<s>/<trained>/final.pt``); None for scripted methods."""
 
 
 @dataclass(frozen=True)
@@ -63,10 +70,12 @@ def _planner(pending_aware: bool, alignment: str) -> Callable[[MethodContext], B
 PENDULUM_METHODS = {
     m.name: m
     for m in (
-        Method("naive", "scripted planner, pending-blind, request-aligned (Naive async)", _planner(False, "request")),
-        Method("pending-aware", "scripted planner rolled through the pending actions, response-aligned",
-               _planner(True, "response")),
-        Method("response-blind", "scripted planner, pending-blind, response-aligned", _planner(False, "response")),
+        Method("naive", "Naive", "scripted planner, pending-blind, request-aligned (Naive async)",
+               _planner(False, "request")),
+        Method("pending-aware", "Pending-aware", "scripted planner rolled through the pending actions, "
+               "response-aligned", _planner(True, "response")),
+        Method("response-blind", "Response-blind", "scripted planner, pending-blind, response-aligned",
+               _planner(False, "response")),
     )
 }
 PENDULUM_ABLATION = [
@@ -105,7 +114,7 @@ def _learned(trained: str, rtc_mask: str | None = None) -> Callable[[MethodConte
     return build
 
 
-def _check_a2c2_noise_scale(actor: TensorDictModuleBase, noise_scale: float) -> None:
+def _check_a2c2_noise_scale(actor: "TensorDictModuleBase", noise_scale: float) -> None:
     """Warns where an A2C2 head learned to correct base chunks sampled at another noise scale."""
     import sys
 
@@ -115,7 +124,7 @@ def _check_a2c2_noise_scale(actor: TensorDictModuleBase, noise_scale: float) -> 
               f"now evaluated at {noise_scale}", file=sys.stderr)
 
 
-def _env_side(actor: TensorDictModuleBase) -> Callable[[], Transform] | None:
+def _env_side(actor: "TensorDictModuleBase") -> "Callable[[], Transform] | None":
     """What the actor needs before the executor: its observation history and A2C2's correction."""
     frames = actor.policy.obs_horizon
     if frames == 1:
@@ -132,18 +141,28 @@ def _env_side(actor: TensorDictModuleBase) -> Callable[[], Transform] | None:
     return build
 
 
+def _learned_method(name: str, label: str, description: str, trained: str, rtc_mask: str | None = None) -> Method:
+    return Method(name, label, description, _learned(trained, rtc_mask), trained)
+
+
 LEARNED_METHODS = {
     m.name: m
     for m in (
-        Method("naive", "frozen base policy, request-aligned (Naive async)", _learned("base")),
-        Method("rtc", "RTC guidance on the frozen base (soft prefix weights), request-aligned", _learned("base", "soft")),
-        Method("rtc-hard", "RTC guidance with a hard prefix mask, request-aligned", _learned("base", "hard")),
-        Method("a2c2", "frozen base + A2C2 per-step residual correction, request-aligned", _learned("a2c2")),
-        Method("rapac", "RAPAC-DP: pending encoder + LoRA, response-aligned", _learned("rapac")),
-        Method("rapac-lora", "ablation: LoRA on request-aligned targets, no pending input", _learned("rapac-lora")),
-        Method("rapac-target", "ablation: LoRA on response-aligned targets, no pending input", _learned("rapac-target")),
+        _learned_method("naive", "Naive", "frozen base policy, request-aligned (Naive async)", "base"),
+        _learned_method("rtc", "RTC", "RTC guidance on the frozen base (soft prefix weights), request-aligned",
+                        "base", "soft"),
+        _learned_method("rtc-hard", "RTC (hard mask)", "RTC guidance with a hard prefix mask, request-aligned",
+                        "base", "hard"),
+        _learned_method("a2c2", "A2C2", "frozen base + A2C2 per-step residual correction, request-aligned", "a2c2"),
+        _learned_method("rapac", "RAPAC-DP", "RAPAC-DP: pending encoder + LoRA, response-aligned", "rapac"),
+        _learned_method("rapac-lora", "+ LoRA", "ablation: LoRA on request-aligned targets, no pending input",
+                        "rapac-lora"),
+        _learned_method("rapac-target", "+ response-aligned target",
+                        "ablation: LoRA on response-aligned targets, no pending input", "rapac-target"),
     )
 }
+"""In the paper's order: Naive, RTC, A2C2, RAPAC-DP, then the variants of Table I."""
+
 LEARNED_ABLATION = [
     ("Naive", "naive"),
     ("+ LoRA", "rapac-lora"),

@@ -5,8 +5,11 @@ from __future__ import annotations
 import fcntl
 import json
 import math
+import os
 import statistics
 from collections import defaultdict
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 from rapac_rl.atomic_files import atomic_write
@@ -18,42 +21,119 @@ def write_json_atomic(path: Path, data) -> None:
         tmp.write_text(json.dumps(data, indent=1))
 
 
-class ResultStore:
-    """The records of ``DIR/results.json``, one per (task, method, delay, seed, noise scale) cell.
+PROTOCOL = 2
+"""The version of the evaluation protocol: how a cell's episodes run beyond what its settings say.
 
-    Every added record is written at once, so an interrupted sweep resumes by skipping
-    the cells already present. Adding re-reads the file under a lock, so sweeps of
-    different tasks may share one store without losing each other's records.
+1 (records without a ``protocol`` entry): the collector reset its envs before seeding them, so
+the first episode of every env copy started from an unseeded state; on gym/Pendulum-v1 that
+state came from fresh OS entropy and no two runs gave the same numbers. 2: every episode
+starts seeded. Kinetix resets draw no random numbers, so there protocol 1 gave protocol 2's
+numbers (docs/eval.md, "Cell identity").
+"""
+
+SAME_AS_CURRENT = {1: ("kinetix/",)}
+"""Per older protocol, the task prefixes on which it gives the current protocol's numbers."""
+
+IDENTITY = ("task", "method", "delay", "seed", "episodes", "horizon", "execute", "action_noise",
+            "noise_scale", "num_envs", "workers", "protocol", "checkpoints")
+"""Everything that determines a cell's numbers; ``checkpoints`` maps every file loaded to its SHA-256."""
+
+LEGACY = {"protocol": 1, "noise_scale": 1.0, "num_envs": 25, "workers": 1}
+"""What records written before an entry existed had for it: the defaults of their time."""
+
+
+def identity_field(record: dict, name: str):
+    """``record[name]``, or for a record written before that entry existed, the value it had."""
+    return record[name] if name in record else LEGACY.get(name)
+
+
+def differences(stored: dict, wanted: dict) -> list[str]:
+    """The identity entries in which a stored record differs from the wanted cell ([] = the same cell).
+
+    A record older than checkpoint hashes (no ``checkpoints``) is compared on the checkpoint
+    file it names; one of an older protocol counts as current on the tasks where that
+    protocol gave the same numbers (:data:`SAME_AS_CURRENT`).
+    """
+    differ = []
+    for name in IDENTITY:
+        have, want = identity_field(stored, name), wanted[name]
+        if name == "checkpoints" and have is None:
+            have, want = stored.get("checkpoint"), wanted.get("checkpoint")
+        if name == "protocol" and stored["task"].startswith(SAME_AS_CURRENT.get(have, ())):
+            have = want
+        if have != want:
+            differ.append(name)
+    return differ
+
+
+def is_legacy(record: dict) -> bool:
+    """Written before cells recorded their checkpoints' hashes and the protocol version."""
+    return "protocol" not in record
+
+
+class ResultStore:
+    """The records of ``DIR/results.json``, one per cell (:data:`IDENTITY`).
+
+    Every added record is written at once, so an interrupted sweep resumes by skipping the
+    cells already present. Adding re-reads the file under a lock on its folder (no lock file
+    is left behind), so sweeps of different tasks may share one store without losing each
+    other's records. A record is reused only for a cell identical in every :data:`IDENTITY`
+    entry; cells that differ in any of them are kept side by side.
+
+    Examples:
+        >>> import tempfile
+        >>> store = ResultStore(tempfile.mkdtemp() + "/results.json")
+        >>> cell = {"task": "gym/Pendulum-v1", "method": "naive", "delay": 2, "seed": 0, "episodes": 50,
+        ...         "horizon": 8, "execute": 4, "action_noise": 0.3, "noise_scale": 1.0, "num_envs": 25,
+        ...         "workers": 1, "protocol": PROTOCOL, "checkpoints": {}}
+        >>> store.add(cell | {"success_rate": 0.7})
+        >>> store.find(cell)["success_rate"], store.find(cell | {"episodes": 10})
+        (0.7, None)
+        >>> [(r["episodes"], names) for r, names in store.variants(cell | {"episodes": 10})]
+        [(50, ['episodes'])]
     """
 
-    CELL = ("task", "method", "delay", "seed", "noise_scale")
-    DEFAULTS = {"noise_scale": 1.0}
-    """Entries of the cell that records written before they existed lack, with the value they had."""
-
-    def __init__(self, path: Path):
+    def __init__(self, path: str | Path):
         self.path = Path(path)
-        self.records: list[dict] = self._read()
+        self._load(json.loads(self.path.read_text()) if self.path.exists() else [])
 
-    def _read(self) -> list[dict]:
-        return json.loads(self.path.read_text()) if self.path.exists() else []
+    def _load(self, records: list[dict]) -> None:
+        self.records = records
+        self._slots: dict[tuple, list[dict]] = defaultdict(list)
+        for r in records:
+            self._slots[_slot(r)].append(r)
 
-    def field(self, record: dict, name: str):
-        """``record[name]``, or for a record written before that entry existed, the value it had."""
-        return record[name] if name in record else self.DEFAULTS[name]
+    def find(self, cell: dict) -> dict | None:
+        """The record of ``cell``, or None."""
+        return next((r for r in self._slots.get(_slot(cell), []) if not differences(r, cell)), None)
 
-    def key(self, record: dict) -> tuple:
-        return tuple(self.field(record, k) for k in self.CELL)
-
-    def has(self, **cell) -> bool:
-        wanted = self.key(cell)
-        return any(self.key(r) == wanted for r in self.records)
+    def variants(self, cell: dict) -> list[tuple[dict, list[str]]]:
+        """The records of the same task, method, delay and seed made with other settings, each with
+        the identity entries that differ."""
+        return [(r, d) for r in self._slots.get(_slot(cell), []) if (d := differences(r, cell))]
 
     def add(self, record: dict) -> None:
+        """Stores ``record``, replacing the record of the same cell."""
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        with open(self.path.with_name(self.path.name + ".lock"), "w") as lock:
-            fcntl.flock(lock, fcntl.LOCK_EX)
-            self.records = [r for r in self._read() if self.key(r) != self.key(record)] + [record]
+        with _locked(self.path.parent):
+            stored = json.loads(self.path.read_text()) if self.path.exists() else []
+            self._load([r for r in stored if differences(r, record)] + [record])
             write_json_atomic(self.path, self.records)
+
+
+def _slot(record: dict) -> tuple:
+    return tuple(record[k] for k in IDENTITY[:4])
+
+
+@contextmanager
+def _locked(folder: Path) -> Iterator[None]:
+    """An exclusive lock on ``folder`` itself, held for the block."""
+    fd = os.open(folder, os.O_RDONLY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)
 
 
 def _mean_std(values: list[float]) -> tuple[float, float]:
@@ -91,23 +171,42 @@ def summarize(records: list[dict]) -> dict[tuple[str, str, int], dict]:
     return out
 
 
-def format_table(summary: dict, delays: list[int]) -> str:
-    """Rows (task, method), columns delays, cells ``mean +- std [se]``."""
-    rows = sorted({(t, m) for t, m, _ in summary}, key=lambda tm: (tm[0] == "mean", tm))
-    width = max(len(f"{t}  {m}") for t, m in rows) + 2
-    lines = ["".ljust(width) + "".join(f"d={d}".rjust(22) for d in delays)]
-    for task, method in rows:
+def _ordered_rows(summary: dict, labels: dict[str, str]) -> list[tuple[str, str]]:
+    """(task, method) rows: tasks sorted with the mean last, methods in ``labels``' order, then the rest."""
+    order = {m: i for i, m in enumerate(labels)}
+    rows = {(t, m) for t, m, _ in summary}
+    return sorted(rows, key=lambda tm: (tm[0] == "mean", tm[0], order.get(tm[1], len(order)), tm[1]))
+
+
+def format_table(summary: dict, delays: list[int], labels: dict[str, str] | None = None) -> str:
+    """Rows (task, method), columns delays, cells ``mean [se]``, or ``mean +- std [se]`` with several seeds.
+
+    Args:
+        labels: method id -> the name to show, in the order to show them (default: the ids, sorted).
+
+    Examples:
+        >>> summary = summarize([{"task": "t", "method": "rapac", "delay": 0, "seed": 0, "episodes": 100,
+        ...                       "success_rate": 0.9}])
+        >>> print(format_table(summary, [0], {"rapac": "RAPAC-DP"}).splitlines()[1])
+        t  RAPAC-DP    0.900 [0.030]
+    """
+    labels = labels or {}
+    rows = _ordered_rows(summary, labels)
+    several = max(s["seeds"] for s in summary.values()) > 1
+    column = 22 if several else 15
+    names = {(t, m): f"{t}  {labels.get(m, m)}" for t, m in rows}
+    width = max(map(len, names.values())) + 2
+    lines = ["".ljust(width) + "".join(f"d={d}".rjust(column) for d in delays)]
+    for row in rows:
         cells = []
         for d in delays:
-            s = summary.get((task, method, d))
-            text = f"{s['mean']:.3f} +-{s['std']:.3f} [{s['se']:.3f}]" if s else "-"
-            cells.append(text.rjust(22))
-        lines.append(f"{task}  {method}".ljust(width) + "".join(cells))
+            s = summary.get((*row, d))
+            spread = f" +-{s['std']:.3f}" if s and several else ""
+            cells.append((f"{s['mean']:.3f}{spread} [{s['se']:.3f}]" if s else "-").rjust(column))
+        lines.append(names[row].ljust(width) + "".join(cells))
     first = next(iter(summary.values()))
-    lines.append(
-        f"success rate: mean +- std across {first['seeds']} seed(s) [binomial standard error over "
-        f"all {first['episodes']} episodes of a cell]"
-    )
+    spread = f"mean +- std across {first['seeds']} seeds" if several else "one seed"
+    lines.append(f"success rate: {spread} [binomial standard error over all {first['episodes']} episodes of a cell]")
     return "\n".join(lines)
 
 
@@ -116,37 +215,49 @@ def standard_error(rate: float, episodes: int) -> float:
     return math.sqrt(max(rate * (1 - rate), 0.0) / episodes)
 
 
-def plot_success_vs_delay(summary: dict, path: Path, title: str) -> None:
-    """Success versus delay per method: mean line and std band across seeds, one panel per
-    task (the equal-weight task mean first when there are several)."""
+MARKERS = "osD^vP*X"
+
+
+def plot_success_vs_delay(summary: dict, path: Path, title: str, labels: dict[str, str] | None = None) -> None:
+    """Success versus delay per method, one panel per task (the equal-weight task mean first
+    when there are several).
+
+    Each method is a line with its own marker and a small horizontal offset, so that methods
+    with equal rates stay visible side by side, and standard-error bars.
+
+    Args:
+        labels: method id -> the name to show, in the order to show them (default: the ids, sorted).
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    labels = labels or {}
     tasks = sorted({t for t, _, _ in summary}, key=lambda t: (t != "mean", t))
     columns = min(4, len(tasks))
     rows = -(-len(tasks) // columns)
-    fig, axes = plt.subplots(rows, columns, figsize=(4.2 * columns, 3.2 * rows), dpi=110, squeeze=False)
-    methods = sorted({m for _, m, _ in summary})
+    fig, axes = plt.subplots(rows, columns, figsize=(4.4 * columns, 3.4 * rows + 0.6), dpi=110, squeeze=False)
+    methods = list(dict.fromkeys(m for _, m in _ordered_rows(summary, labels)))
+    step = 0.3 / max(1, len(methods) - 1)
     for ax, task in zip(axes.flat, tasks):
         ax.set_xticks(sorted({d for t, _, d in summary if t == task}))
         for i, method in enumerate(methods):
             delays = sorted(d for t, m, d in summary if t == task and m == method)
             if not delays:
                 continue
-            mean = [summary[(task, method, d)]["mean"] for d in delays]
-            std = [summary[(task, method, d)]["std"] for d in delays]
-            ax.plot(delays, mean, marker="o", color=f"C{i}", label=method)
-            ax.fill_between(delays, [m - s for m, s in zip(mean, std)], [m + s for m, s in zip(mean, std)],
-                            color=f"C{i}", alpha=0.2)
+            cells = [summary[(task, method, d)] for d in delays]
+            offset = (i - (len(methods) - 1) / 2) * step
+            ax.errorbar([d + offset for d in delays], [c["mean"] for c in cells], yerr=[c["se"] for c in cells],
+                        marker=MARKERS[i % len(MARKERS)], markersize=5, capsize=2, color=f"C{i}",
+                        label=labels.get(method, method))
         name = f"mean of {len(tasks) - 1} tasks" if task == "mean" else task
-        ax.set(xlabel="inference delay d (control steps)", ylabel="success rate", ylim=(-0.02, 1.02), title=name)
+        ax.set(xlabel="inference delay d (control steps)", ylabel="success rate", ylim=(-0.03, 1.03), title=name)
         ax.grid(alpha=0.3)
     for ax in list(axes.flat)[len(tasks):]:
         ax.axis("off")
     axes.flat[0].legend(fontsize="small")
-    fig.suptitle(title)
+    fig.suptitle(title, fontsize="medium", wrap=True)
     fig.tight_layout()
     with atomic_write(path) as tmp:
         fig.savefig(tmp)

@@ -11,8 +11,8 @@ from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from torchrl.collectors import Collector, MultiSyncCollector
 from torchrl.envs import EnvBase
-from tqdm.auto import tqdm
 
+from rapac_rl.progress import progress_bar
 from rapac_rl.results import standard_error
 
 
@@ -121,7 +121,8 @@ def collect_episodes(
             :class:`~torchrl.collectors.MultiSyncCollector` over that many processes (then
             ``create_env_fn`` and ``policy`` must be picklable).
         steps_per_batch: control steps per env copy in one collected batch.
-        seed: seeds the envs (and thus the executor's delays and any action noise).
+        seed: seeds the envs (and thus their initial states, the executor's delays and any action
+            noise) before the first episode starts, so the same seed gives the same records.
         progress: show a progress bar.
 
     Returns:
@@ -156,8 +157,9 @@ def collect_episodes(
             auto_register_policy_transforms=False,
         )
     collector.set_seed(seed)
+    collector.reset()  # the collector reset its envs before they were seeded: start every episode seeded
     reducer = EpisodeReducer(per_slot=math.ceil(episodes / slots))
-    bar = tqdm(total=reducer.per_slot * slots, desc=description, disable=not progress, leave=False)
+    bar = progress_bar(reducer.per_slot * slots, description, disable=not progress, leave=False)
     try:
         for batch in collector:
             bar.update(reducer.add(batch))

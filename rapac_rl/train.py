@@ -11,19 +11,28 @@ RoboMimic (H = 16, d_max = 7, two observation frames, EMA weights); ``--policy``
 ``--horizon``, ``--max-delay`` and ``--ema`` override the task's defaults. ``--demos`` is a
 demonstrations folder (``python -m rapac_rl.demos``) or a robomimic-layout HDF5 file.
 
-Each run writes ``OUT/latest.pt`` every ``--save-every`` steps and ``OUT/final.pt`` at the
-end (both :mod:`rapac_rl.policies.checkpoint` files, with the optimizer and RNG states; with
+Each run writes ``OUT/latest.pt`` every ``--save-every`` steps, every ``--save-minutes``
+minutes and on Ctrl-C, and ``OUT/final.pt`` at the end (all :mod:`rapac_rl.policies.checkpoint` files, with the optimizer and RNG states; with
 EMA the checkpoint's weights are the averages), and logs the loss with a torchrl logger
 (CSV under ``OUT/<kind>/`` by default). Run the same command again to resume from
-``OUT/latest.pt``; a larger ``--steps`` trains further.
+``OUT/latest.pt``; a larger ``--steps`` trains further. A resumed run continues its CSV log
+from the checkpoint's step (values logged after it are dropped, since those steps run again);
+a run that starts afresh starts a fresh log.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
+import shlex
+import signal
 import sys
+import time
+from collections.abc import Iterator
 from pathlib import Path
+
+from rapac_rl.arguments import ArgumentParser, non_negative_int, positive_int
 
 KINDS = ("base", "rapac", "a2c2")
 
@@ -51,7 +60,7 @@ def task_defaults(task: str) -> dict:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = ArgumentParser(
         prog="python -m rapac_rl.train", description=__doc__.split("\n")[0],
         formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__.split("\n", 2)[2])
     parser.add_argument("kind", choices=KINDS, help="what to train")
@@ -91,8 +100,13 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--lr-schedule", choices=("constant", "cosine"),
                         help="after the warm-up: constant, or cosine decay to 0 at --steps "
                         "(default: constant on Kinetix, cosine on RoboMimic)")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--save-every", type=int, default=1000, help="steps between checkpoints (default: 1000)")
+    parser.add_argument("--seed", type=non_negative_int, default=0,
+                        help="seed of the initialisation and the sampled batches, >= 0 (default: 0)")
+    parser.add_argument("--save-every", type=positive_int, default=1000,
+                        help="steps between checkpoints (default: 1000)")
+    parser.add_argument("--save-minutes", type=float, default=1.0,
+                        help="also write OUT/latest.pt when this many minutes passed since the last one "
+                        "(default: 1; it is written on Ctrl-C too)")
     parser.add_argument("--log-every", type=int, default=50, help="steps between logged losses (default: 50)")
     parser.add_argument("--logger", default="csv", choices=("csv", "tensorboard", "wandb", "mlflow"),
                         help="torchrl logger backend (default: csv)")
@@ -112,6 +126,7 @@ def learning_rate(step: int, peak: float, warmup: int, total: int, schedule: str
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
     args = build_parser().parse_args(argv)
     for name, value in task_defaults(args.task).items():
         if getattr(args, name) is None:
@@ -133,8 +148,21 @@ def main(argv: list[str] | None = None) -> int:
         except ValueError as error:
             print(f"error: --noise-scale: {error}", file=sys.stderr)
             return 2
-    run(args)
+    try:
+        run(args)
+    except Interrupted as stop:
+        print(f"\ninterrupted at step {stop.step} of {args.steps}: saved {stop.path}; resume with: "
+              f"{shlex.join(['python', '-m', 'rapac_rl.train', *argv])}", file=sys.stderr)
+        return 130
     return 0
+
+
+class Interrupted(Exception):
+    """Ctrl-C during training, after the state at ``step`` was saved to ``path``."""
+
+    def __init__(self, step: int, path: Path):
+        super().__init__(step, path)
+        self.step, self.path = step, path
 
 
 class Job:
@@ -202,11 +230,10 @@ def a2c2_job(args, demos, generator) -> Job:
 
 def run(args) -> None:
     """Trains (or resumes) the job ``args`` describes."""
-    import contextlib
-
     import torch
     from torchrl.record.loggers import get_logger
-    from tqdm.auto import tqdm
+
+    from rapac_rl.progress import progress_bar
 
     from rapac_rl.data.task_demos import first_episodes, load_task_demos, with_actions
     from rapac_rl.policies.checkpoint import read_checkpoint, save_checkpoint
@@ -265,12 +292,13 @@ def run(args) -> None:
             save_checkpoint(path, kind=args.kind, task=args.task, spec=job.spec, state=job.state(),
                             base=job.base, train=train)
 
+    if args.logger == "csv":
+        trim_csv_log(out / args.kind, start)
     logger = get_logger(args.logger, logger_name=str(out), experiment_name=args.kind)
     logger.log_hparams({k: v for k, v in vars(args).items() if v is not None})
     job.module.train()
-    bar = tqdm(range(start, args.steps), initial=start, total=args.steps, desc=f"train {args.kind}",
-               disable=args.no_progress)
-    for step in bar:
+
+    def train_step(step: int) -> None:
         for group in optimizer.param_groups:
             group["lr"] = learning_rate(step, args.lr, args.warmup_steps, args.steps, args.lr_schedule)
         loss = job.loss(job.buffer.sample())
@@ -279,17 +307,65 @@ def run(args) -> None:
         optimizer.step()
         if ema is not None:
             ema.update()
-        done = step + 1
-        if done % args.log_every == 0 or done == args.steps:
-            logger.log_scalar("loss", loss.item(), step=done)
-            logger.log_scalar("lr", optimizer.param_groups[0]["lr"], step=done)
+        if (step + 1) % args.log_every == 0 or step + 1 == args.steps:
+            logger.log_scalar("loss", loss.item(), step=step + 1)
+            logger.log_scalar("lr", optimizer.param_groups[0]["lr"], step=step + 1)
             bar.set_postfix(loss=f"{loss.item():.4f}")
-        if done % args.save_every == 0 and done < args.steps:
-            save(latest, done)
+
+    bar = progress_bar(args.steps, f"train {args.kind}", initial=start, disable=args.no_progress)
+    saved_at = time.monotonic()
+    with finishing_the_step_on_ctrl_c() as stop:
+        for step in range(start, args.steps):
+            train_step(step)
+            bar.update(1)
+            done = step + 1
+            if stop.requested:
+                bar.close()
+                save(latest, done)
+                raise Interrupted(done, latest)
+            if done < args.steps and (done % args.save_every == 0
+                                      or time.monotonic() - saved_at >= 60 * args.save_minutes):
+                save(latest, done)
+                saved_at = time.monotonic()
     bar.close()
     save(latest, max(start, args.steps))
     save(out / "final.pt", max(start, args.steps))
     print(f"wrote {out / 'final.pt'}")
+
+
+class _StopRequest:
+    requested = False
+
+
+@contextlib.contextmanager
+def finishing_the_step_on_ctrl_c() -> Iterator[_StopRequest]:
+    """Within the block, a first Ctrl-C only sets ``requested`` (so the running step finishes and its
+    state can be saved whole); a second one interrupts at once."""
+    stop = _StopRequest()
+
+    def request(signum, frame):
+        if stop.requested:
+            raise KeyboardInterrupt
+        stop.requested = True
+
+    previous = signal.signal(signal.SIGINT, request)
+    try:
+        yield stop
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def trim_csv_log(folder: Path, last_step: int) -> None:
+    """Keeps the values a CSV logger logged in ``folder`` up to ``last_step``, the step a run resumes from.
+
+    The steps after it run again and log again; at 0 (a fresh start) the log starts empty.
+    """
+    from rapac_rl.atomic_files import atomic_write
+
+    for path in (folder / "scalars").glob("*.csv"):
+        kept = [line for line in path.read_text().splitlines() if line and float(line.split(",")[0]) <= last_step]
+        with atomic_write(path) as tmp:
+            tmp.write_text("".join(line + "\n" for line in kept))
 
 
 def load_state(job: Job, state: dict) -> None:

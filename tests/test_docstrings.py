@@ -49,6 +49,9 @@ MODULES = [
     "rapac_rl.policies.ema",
     "rapac_rl.transforms.observation_history",
     "rapac_rl.atomic_files",
+    "rapac_rl.results",
+    "rapac_rl.progress",
+    "rapac_rl.arguments",
 ]
 
 

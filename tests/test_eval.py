@@ -9,7 +9,7 @@ import sys
 import pytest
 
 from rapac_rl.eval import main, parse_int_list, parse_tasks
-from rapac_rl.results import ResultStore, summarize
+from rapac_rl.results import PROTOCOL, ResultStore, summarize
 
 
 def run_eval(out, *extra):
@@ -26,7 +26,7 @@ def test_eval_writes_results_and_plot_and_resumes(tmp_path, capsys):
         assert r["checkpoint"] is None
     assert (tmp_path / "success_vs_delay.png").stat().st_size > 0
     first = capsys.readouterr().out
-    assert "pending-aware" in first and "d=4" in first
+    assert "Pending-aware" in first and "d=4" in first
 
     before = (tmp_path / "results.json").read_text()
     assert run_eval(tmp_path) == 0
@@ -34,10 +34,17 @@ def test_eval_writes_results_and_plot_and_resumes(tmp_path, capsys):
     assert (tmp_path / "results.json").read_text() == before
 
 
+def cell(**entries):
+    """A full cell identity with the given entries."""
+    return {"task": "a", "method": "m", "delay": 0, "seed": 0, "episodes": 10, "horizon": 8, "execute": 4,
+            "action_noise": 0.1, "noise_scale": 0.0, "num_envs": 25, "workers": 1, "protocol": PROTOCOL,
+            "checkpoints": {}} | entries
+
+
 def test_result_store_replaces_a_cell_and_summary_averages_tasks_within_seed(tmp_path):
     store = ResultStore(tmp_path / "r.json")
     for task, seed, rate in [("a", 0, 1.0), ("b", 0, 0.0), ("a", 1, 0.5), ("b", 1, 0.5), ("a", 1, 0.7)]:
-        store.add({"task": task, "method": "m", "delay": 0, "seed": seed, "episodes": 10, "success_rate": rate})
+        store.add(cell(task=task, seed=seed, success_rate=rate))
     assert len(ResultStore(tmp_path / "r.json").records) == 4
     summary = summarize(store.records)
     assert summary[("mean", "m", 0)]["mean"] == pytest.approx((0.5 + 0.6) / 2)
@@ -46,9 +53,10 @@ def test_result_store_replaces_a_cell_and_summary_averages_tasks_within_seed(tmp
 
 def test_two_sweeps_sharing_a_store_keep_each_others_records(tmp_path):
     first, second = ResultStore(tmp_path / "r.json"), ResultStore(tmp_path / "r.json")
-    first.add({"task": "a", "method": "m", "delay": 0, "seed": 0, "episodes": 10, "success_rate": 1.0})
-    second.add({"task": "b", "method": "m", "delay": 0, "seed": 0, "episodes": 10, "success_rate": 0.0})
+    first.add(cell(task="a", success_rate=1.0))
+    second.add(cell(task="b", success_rate=0.0))
     assert {r["task"] for r in ResultStore(tmp_path / "r.json").records} == {"a", "b"}
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r.json"]
 
 
 def test_bad_arguments_fail_clearly(tmp_path):
@@ -56,7 +64,7 @@ def test_bad_arguments_fail_clearly(tmp_path):
         run_eval(tmp_path, "--methods", "rapac")
     with pytest.raises(SystemExit, match=r"--delays must lie in 0..execute=4, got \[5\]"):
         main(["--delays", "5", "--out", str(tmp_path)])
-    with pytest.raises(Exception, match="expected integers"):
+    with pytest.raises(Exception, match="expected non-negative integers"):
         parse_int_list("zero")
     with pytest.raises(SystemExit, match="mixes tasks"):
         main(["--task", "gym/Pendulum-v1,kinetix/catapult", "--out", str(tmp_path)])

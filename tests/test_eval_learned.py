@@ -96,9 +96,9 @@ def test_several_tasks_give_their_equal_weight_mean(checkpoints, tmp_path, capsy
     records = json.loads((tmp_path / "results.json").read_text())
     assert {(r["task"], r["method"]) for r in records} == {(t, m) for t in (TASK, OTHER) for m in ("naive", "rtc", "a2c2", "rapac")}
     rows = {" ".join(line.split()[:2]): line for line in capsys.readouterr().out.splitlines()}
-    for m in ("naive", "rapac"):
+    for m, label in (("naive", "Naive"), ("rapac", "RAPAC-DP")):
         rate = sum(r["success_rate"] for r in records if r["method"] == m) / 2
-        assert f"{rate:.3f}" in rows[f"mean {m}"]
+        assert f"{rate:.3f}" in rows[f"mean {label}"]
     assert (tmp_path / "success_vs_delay.png").stat().st_size > 0
 
 
@@ -111,7 +111,7 @@ def test_ablation_rows_for_learned_methods(checkpoints, tmp_path, capsys):
 
 
 def test_missing_checkpoint_names_the_file(tmp_path):
-    with pytest.raises(FileNotFoundError, match=r"seed7/rapac/final.pt is missing"):
+    with pytest.raises(SystemExit, match=r"seed7/rapac/final.pt is missing"):
         evaluate(["--task", TASK, "--methods", "rapac", "--delays", "0", "--seeds", "7", "--episodes", "1",
                   "--checkpoints", str(tmp_path), "--out", str(tmp_path / "out")])
 

@@ -86,8 +86,19 @@ def test_non_finite_chunk_names_env():
     env = env_with(DelayedActionChunk(8, 4, 2))
     bad = chunk()
     bad[1, 3, 0] = float("nan")
-    with pytest.raises(ValueError, match=r"non-finite values at env indices \[\[1\]\]"):
+    with pytest.raises(ValueError, match=r"non-finite values \(NaN or inf\) at env indices \[1\]$"):
         run_steps(env, [bad])
+
+
+def test_non_finite_chunk_on_an_unbatched_env_names_no_indices():
+    from rapac_rl.envs import make_env
+
+    env = make_env("gym/Pendulum-v1").append_transform(DelayedActionChunk(8, 4, 2))
+    td = env.reset()
+    td["action_chunk"] = torch.full((8, 1), float("nan"))
+    with pytest.raises(ValueError) as error:
+        env.step(td)
+    assert str(error.value) == "'action_chunk' has non-finite values (NaN or inf)"
 
 
 def test_non_finite_chunk_on_a_row_without_request_is_ignored():

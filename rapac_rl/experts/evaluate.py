@@ -20,6 +20,7 @@ import json
 import time
 from pathlib import Path
 
+from rapac_rl.arguments import non_negative_int, positive_int
 from rapac_rl.results import standard_error, write_json_atomic
 
 # (delay d, request interval s, planner knows its committed actions)
@@ -40,15 +41,18 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(
         prog="python -m rapac_rl.experts.evaluate",
         description="Success rate of the MPPI expert per Kinetix level and execution mode.")
-    parser.add_argument("--levels", nargs="+", default=list(ALL_LEVELS), metavar="LEVEL")
+    parser.add_argument("--levels", nargs="+", default=list(ALL_LEVELS), metavar="LEVEL", choices=ALL_LEVELS,
+                        help=f"Kinetix levels, space-separated, of: {' '.join(ALL_LEVELS)} (default: all 12)")
     parser.add_argument("--modes", nargs="+", default=["free", "stale4"], choices=list(MODES),
                         help="free: re-plan every step; open4: re-plan every 4 steps from "
                              "the current state, 4 steps open loop (a K = 4 chunk policy at "
                              "d = 0); stale4: re-plan every 4 steps from a state 4 steps old "
                              "(request alignment); stale4_aware: same, planning through the "
                              "4 committed actions")
-    parser.add_argument("--episodes", type=int, default=200)
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--episodes", type=positive_int, default=200,
+                        help="episodes per level and mode, >= 1 (default: 200)")
+    parser.add_argument("--seed", type=non_negative_int, default=0,
+                        help="episode i of a level uses seed + i, >= 0 (default: 0)")
     parser.add_argument("--out", type=Path, required=True, help="folder for results.json")
     parser.add_argument("--samples", type=int, help="override the planner's sample count")
     parser.add_argument("--horizon", type=int, help="override the planning horizon")

@@ -107,7 +107,12 @@ def write_checkpoint_data(data: dict, path: str | Path) -> Path:
 def read_checkpoint(path: str | Path, *, kind: str | None = None, task: str | None = None) -> dict:
     """Loads a checkpoint (``weights_only``) and checks its format, and its kind and task when given."""
     path = Path(path)
-    data = torch.load(path, map_location="cpu", weights_only=True)
+    try:
+        data = torch.load(path, map_location="cpu", weights_only=True)
+    except FileNotFoundError:
+        raise
+    except Exception as error:  # torch's message for some of these advises unsafe loading: never pass it on
+        raise CheckpointError(f"{path} is not a valid checkpoint ({_unreadable(path, error)})") from None
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         raise CheckpointError(f"{path} is not a rapac_rl checkpoint (expected format {FORMAT!r})")
     if kind is not None and data["kind"] != kind:
@@ -117,6 +122,39 @@ def read_checkpoint(path: str | Path, *, kind: str | None = None, task: str | No
     if data["kind"] == "base" and content_hash(data["spec"], data["state"]) != data["hash"]:
         raise CheckpointError(f"{path}: its weights do not match its recorded hash {data['hash']}")
     return data
+
+
+def _unreadable(path: Path, error: Exception) -> str:
+    """Why ``torch.load`` could not read ``path``, in words that suggest no unsafe retry."""
+    if path.is_dir():
+        return "it is a folder"
+    if path.stat().st_size == 0:
+        return "the file is empty"
+    if isinstance(error, (EOFError, OSError)):
+        return "the file is truncated or damaged"
+    return "the file is not a torch.save file of plain tensors"
+
+
+def file_hash(path: str | Path) -> str:
+    """SHA-256 of a file's bytes: what a results cell records of every checkpoint it loaded."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def loaded_files(path: str | Path, *, task: str | None = None) -> list[Path]:
+    """Checks that the checkpoint at ``path`` loads (and is for ``task``) without building its actor;
+    returns every file loading it reads: the file, and for an adapter its base.
+
+    Raises FileNotFoundError or :class:`CheckpointError` with a one-line message naming the file.
+    """
+    data = read_checkpoint(path, task=task)
+    if data["kind"] == "base":
+        return [Path(path)]
+    base, _ = resolve_base(path, data)
+    return [Path(path), base]
 
 
 def _family(spec: dict) -> tuple[type, type]:

@@ -242,8 +242,8 @@ class DelayedActionChunk(SeededTransform):
             )
         bad = ~torch.isfinite(chunk).flatten(-2).all(-1) & request.squeeze(-1)
         if bad.any():
-            rows = bad.nonzero().tolist()
-            raise ValueError(f"{self.chunk_key!r} has non-finite values at env indices {rows}")
+            where = "" if bad.ndim == 0 else f" at env indices {_indices(bad)}"
+            raise ValueError(f"{self.chunk_key!r} has non-finite values (NaN or inf){where}")
         return chunk
 
     def _align(self, chunk: torch.Tensor, delay: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -355,3 +355,9 @@ class DelayedActionChunk(SeededTransform):
             f"{type(self).__name__}(horizon={self.horizon}, execute={self.execute}, delay={self.delay!r}, "
             f"max_delay={self.max_delay}, alignment={self.alignment!r})"
         )
+
+
+def _indices(mask: torch.Tensor) -> list:
+    """The batch indices where ``mask`` is true: ``[1, 3]`` for one batch dimension, tuples for more."""
+    rows = mask.nonzero().tolist()
+    return [r[0] for r in rows] if mask.ndim == 1 else [tuple(r) for r in rows]

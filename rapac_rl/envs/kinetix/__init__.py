@@ -14,13 +14,27 @@ Example:
 
 from __future__ import annotations
 
-from .batch import SceneBatch
-from .builder import ScenePlan, build_space, plan_scene
-from .env import KinetixEnv
-from .gym_env import KinetixGymEnv, register_gym_envs
-from .observation import FEATURES, EntityObservation
-from .render import render_scene
-from .scene import Role, Scene, load_scene
+import importlib
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from .env import KinetixEnv
+
+#: Public name -> the submodule defining it, imported on first use so that the package's
+#: command-line tools answer ``--help`` without loading pymunk and torch.
+_LAZY = {
+    "SceneBatch": ".batch", "ScenePlan": ".builder", "build_space": ".builder", "plan_scene": ".builder",
+    "KinetixEnv": ".env", "KinetixGymEnv": ".gym_env", "register_gym_envs": ".gym_env",
+    "FEATURES": ".observation", "EntityObservation": ".observation", "render_scene": ".render",
+    "Role": ".scene", "Scene": ".scene", "load_scene": ".scene",
+}
+
+
+def __getattr__(name: str):
+    if name not in _LAZY:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    return getattr(importlib.import_module(_LAZY[name], __name__), name)
+
 
 LEVELS = (
     "grasp_easy", "catapult", "cartpole_thrust", "hard_lunar_lander", "mjc_half_cheetah",
@@ -36,6 +50,8 @@ def make_kinetix_env(level: str, num_envs: int = 1, seed: int | None = None,
     Keyword arguments go to :class:`KinetixEnv` (``action_noise``, ``dense_reward``,
     ``max_steps``, ``device``).
     """
+    from .env import KinetixEnv
+
     if level not in LEVELS:
         raise ValueError(f"unknown Kinetix level {level!r}; expected one of {LEVELS}")
     env = KinetixEnv(level, num_envs=num_envs, **kwargs)

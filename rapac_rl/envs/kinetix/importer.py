@@ -120,7 +120,8 @@ def regenerate_scenes(source_dir: str | Path, out_dir: str | Path = SCENE_DIR) -
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description="Regenerate the packaged Kinetix scene files.")
+    parser = argparse.ArgumentParser(prog="python -m rapac_rl.envs.kinetix.importer",
+                                     description="Regenerate the packaged Kinetix scene files.")
     parser.add_argument("source_dir", help="folder holding the 12 Kinetix level files")
     parser.add_argument("--out", default=str(SCENE_DIR), help="where to write the scenes")
     args = parser.parse_args(argv)

@@ -15,17 +15,18 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from rapac_rl.data import load_demos
-
 from . import LEVELS
-from .batch import SceneBatch
-from .builder import plan_scene
-from .render import contact_sheet, render_scene
 from .scene import load_scene
+
+# The simulator, the renderer and the demonstrations reader are imported where they are used,
+# so that --help answers at once.
 
 
 def write_level_pictures(out_dir: str | Path, size: int = 160) -> list[Path]:
     """Writes ``<level>.png`` (start state) for every level and ``levels.png``, a sheet."""
+    from .builder import plan_scene
+    from .render import contact_sheet, render_scene
+
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     images = [render_scene(plan_scene(load_scene(level)), size=size) for level in LEVELS]
@@ -41,6 +42,9 @@ def write_level_pictures(out_dir: str | Path, size: int = 160) -> list[Path]:
 def replay_frames(level: str, actions: np.ndarray, size: int = 160) -> tuple[list[np.ndarray], float]:
     """Frames [T + 1] of a fresh copy of ``level`` stepped with executed ``actions`` [T, 6],
     and the sparse reward of the last step (1: the episode ended in success)."""
+    from .batch import SceneBatch
+    from .render import render_scene
+
     sim = SceneBatch(level, num_envs=1)
     frames = [render_scene(sim.plan, sim.get_state()[0], size=size)]
     reward = 0.0
@@ -53,6 +57,10 @@ def replay_frames(level: str, actions: np.ndarray, size: int = 160) -> tuple[lis
 def write_expert_episode(demos: str | Path, episode: int, out_dir: str | Path, size: int = 160,
                          strip_frames: int = 6) -> list[Path]:
     """Replays one recorded episode into ``<level>_expert.gif`` and ``<level>_expert.png`` (a strip)."""
+    from rapac_rl.data import load_demos
+
+    from .render import contact_sheet
+
     data, meta = load_demos(demos)
     level = meta["level"]
     rows = data[data["episode"].reshape(-1) == episode]
@@ -76,7 +84,8 @@ def write_expert_episode(demos: str | Path, episode: int, out_dir: str | Path, s
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description="Render the start state of every level, or replay an expert episode.")
+    parser = argparse.ArgumentParser(prog="python -m rapac_rl.envs.kinetix.pictures",
+                                     description="Render the start state of every level, or replay an expert episode.")
     parser.add_argument("--out", default="docs/images/kinetix", help="output folder")
     parser.add_argument("--size", type=int, default=160, help="picture size in pixels")
     parser.add_argument("--demos", help="a demonstrations folder (python -m rapac_rl.demos): replay one of its episodes")

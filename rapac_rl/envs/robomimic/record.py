@@ -64,7 +64,7 @@ def record(task: str, episodes: int, out: str | Path, seed: int = 0,
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m rapac_rl.envs.robomimic.record", description=__doc__.split("\n")[0])
     parser.add_argument("--task", required=True, choices=("can", "square", "transport"))
     parser.add_argument("--episodes", type=int, default=200, help="demos to hold")
     parser.add_argument("--out", type=Path, required=True, help="HDF5 file (appended)")

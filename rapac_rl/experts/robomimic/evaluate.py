@@ -53,11 +53,12 @@ def evaluate(task: str, episodes: int, out: Path, seed: int = 0) -> dict:
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m rapac_rl.experts.robomimic.evaluate", description=__doc__.split("\n")[0])
     parser.add_argument("--task", required=True, choices=("can", "square", "transport"))
-    parser.add_argument("--episodes", type=int, default=200)
-    parser.add_argument("--seed", type=int, default=0, help="episode i uses seed + i")
-    parser.add_argument("--out", type=Path, default=Path("results/robomimic_experts"))
+    parser.add_argument("--episodes", type=int, default=200, help="episodes to run (default: 200)")
+    parser.add_argument("--seed", type=int, default=0, help="episode i uses seed + i (default: 0)")
+    parser.add_argument("--out", type=Path, default=Path("results/robomimic_experts"),
+                        help="folder for <task>.json (default: results/robomimic_experts)")
     args = parser.parse_args(argv)
     print(json.dumps(evaluate(args.task, args.episodes, args.out, args.seed), indent=1))
 

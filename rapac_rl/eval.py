@@ -71,8 +71,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "(kinetix/all: the 12 levels) or robomimic/can|square|transport "
                         f"(default: {DEFAULT_TASK})")
     parser.add_argument("--methods", default=None,
-                        help=f"comma-separated methods; learned tasks: {','.join(LEARNED_METHODS)} (default: "
-                        f"naive,rtc,a2c2,rapac); gym/Pendulum-v1: {','.join(PENDULUM_METHODS)} (default: all)")
+                        help=f"comma-separated methods; learned tasks: {', '.join(LEARNED_METHODS)} (default: "
+                        f"naive, rtc, a2c2, rapac); gym/Pendulum-v1: {', '.join(PENDULUM_METHODS)} (default: all)")
     parser.add_argument("--delays", type=int_list, default=int_list("0-4"),
                         help="delays d in control steps, each in 0..K (--execute), e.g. 0-4 or 0,2,4 (default: 0-4)")
     parser.add_argument("--seeds", type=int_list, default=[0],

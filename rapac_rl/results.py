@@ -219,11 +219,21 @@ MARKERS = "osD^vP*X"
 
 
 def plot_success_vs_delay(summary: dict, path: Path, title: str, labels: dict[str, str] | None = None) -> None:
+    """Writes :func:`draw_success_vs_delay`'s figure to ``path`` (atomically)."""
+    import matplotlib.pyplot as plt
+
+    fig = draw_success_vs_delay(summary, title, labels)
+    with atomic_write(path) as tmp:
+        fig.savefig(tmp)
+    plt.close(fig)
+
+
+def draw_success_vs_delay(summary: dict, title: str, labels: dict[str, str] | None = None):
     """Success versus delay per method, one panel per task (the equal-weight task mean first
-    when there are several).
+    when there are several); returns the matplotlib figure.
 
     Each method is a line with its own marker and a small horizontal offset, so that methods
-    with equal rates stay visible side by side, and standard-error bars.
+    with equal rates stay visible side by side, with standard-error bars.
 
     Args:
         labels: method id -> the name to show, in the order to show them (default: the ids, sorted).
@@ -257,11 +267,9 @@ def plot_success_vs_delay(summary: dict, path: Path, title: str, labels: dict[st
     for ax in list(axes.flat)[len(tasks):]:
         ax.axis("off")
     axes.flat[0].legend(fontsize="small")
-    fig.suptitle(title, fontsize="medium", wrap=True)
+    fig.suptitle(title, fontsize="medium")
     fig.tight_layout()
-    with atomic_write(path) as tmp:
-        fig.savefig(tmp)
-    plt.close(fig)
+    return fig
 
 
 def delay_range_average(records: list[dict], method: str, delays: list[int]) -> dict[int, float]:

@@ -130,8 +130,9 @@ def _unreadable(path: Path, error: Exception) -> str:
         return "it is a folder"
     if path.stat().st_size == 0:
         return "the file is empty"
-    if isinstance(error, (EOFError, OSError)):
-        return "the file is truncated or damaged"
+    with open(path, "rb") as f:
+        if f.read(4) == b"PK\x03\x04":  # torch.save's zip container, unreadable past its start
+            return "the file is truncated or damaged"
     return "the file is not a torch.save file of plain tensors"
 
 

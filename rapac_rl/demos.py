@@ -99,12 +99,11 @@ def main(argv: list[str] | None = None) -> None:
     level = _level(args.env)
     from concurrent.futures import ProcessPoolExecutor
 
-    from tqdm import tqdm
-
     from rapac_rl.data.demo_records import load_record, record_metadata, save_record
     from rapac_rl.data.demos import add_chunk, finished_episodes, new_metadata, read_metadata
     from rapac_rl.envs.kinetix import LEVELS
     from rapac_rl.experts import expert_config
+    from rapac_rl.progress import progress_bar
 
     if level not in LEVELS:
         raise SystemExit(f"unknown level {level!r}; expected one of {LEVELS}")
@@ -133,7 +132,7 @@ def main(argv: list[str] | None = None) -> None:
         raise SystemExit(f"episodes {[e for e in todo if e not in replay][:5]}... are not in "
                          f"{args.from_record}, and its expert differs from this version's")
     chunks = [todo[i:i + args.chunk] for i in range(0, len(todo), args.chunk)]
-    bar = tqdm(total=episodes, initial=len(done), unit="episode", desc=level)
+    bar = progress_bar(episodes, level, initial=len(done))
 
     def finish(records: dict[int, dict]) -> None:
         nonlocal meta

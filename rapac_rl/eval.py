@@ -244,11 +244,10 @@ def plan(args: argparse.Namespace) -> Plan:
     return Plan(args.task, methods, cells, out, args)
 
 
-def describe_store(store, cells: list[dict], todo: list[dict]) -> None:
+def describe_store(store, cells: list[dict], reused: list[dict], todo: list[dict]) -> None:
     """Says what of the store is reused, what is kept beside, and how to proceed."""
     from rapac_rl.results import is_legacy
 
-    reused = [r for c in cells if c not in todo and (r := store.find(c)) is not None]
     print(f"{', '.join(dict.fromkeys(c['task'] for c in cells))}: {len(cells)} cells, "
           f"{len(reused)} already in {store.path}")
     legacy = sum(map(is_legacy, reused))
@@ -351,10 +350,15 @@ def main(argv: list[str] | None = None) -> int:
     from rapac_rl.results import ResultStore
 
     torch.set_num_threads(args.threads)
-    work = plan(args)
+    try:
+        work = plan(args)
+    except KeyboardInterrupt:
+        print("\ninterrupted before the first cell ran: nothing new is saved", file=sys.stderr)
+        return 130
     store = ResultStore(work.out / "results.json")
-    todo = list(work.cells) if args.overwrite else [c for c in work.cells if store.find(c) is None]
-    describe_store(store, work.cells, todo)
+    found = [] if args.overwrite else [store.find(c) for c in work.cells]
+    todo = list(work.cells) if args.overwrite else [c for c, r in zip(work.cells, found) if r is None]
+    describe_store(store, work.cells, [r for r in found if r is not None], todo)
     try:
         run_cells(work, store, todo)
     except KeyboardInterrupt:

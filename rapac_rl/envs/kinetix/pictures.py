@@ -11,19 +11,22 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
-
-import numpy as np
-from PIL import Image
+from typing import TYPE_CHECKING
 
 from . import LEVELS
 from .scene import load_scene
 
-# The simulator, the renderer and the demonstrations reader are imported where they are used,
-# so that --help answers at once.
+if TYPE_CHECKING:
+    import numpy as np
+
+# numpy, PIL, the simulator, the renderer and the demonstrations reader are imported where
+# they are used, so that --help answers at once.
 
 
 def write_level_pictures(out_dir: str | Path, size: int = 160) -> list[Path]:
     """Writes ``<level>.png`` (start state) for every level and ``levels.png``, a sheet."""
+    from PIL import Image
+
     from .builder import plan_scene
     from .render import contact_sheet, render_scene
 
@@ -42,6 +45,8 @@ def write_level_pictures(out_dir: str | Path, size: int = 160) -> list[Path]:
 def replay_frames(level: str, actions: np.ndarray, size: int = 160) -> tuple[list[np.ndarray], float]:
     """Frames [T + 1] of a fresh copy of ``level`` stepped with executed ``actions`` [T, 6],
     and the sparse reward of the last step (1: the episode ended in success)."""
+    import numpy as np
+
     from .batch import SceneBatch
     from .render import render_scene
 
@@ -57,6 +62,9 @@ def replay_frames(level: str, actions: np.ndarray, size: int = 160) -> tuple[lis
 def write_expert_episode(demos: str | Path, episode: int, out_dir: str | Path, size: int = 160,
                          strip_frames: int = 6) -> list[Path]:
     """Replays one recorded episode into ``<level>_expert.gif`` and ``<level>_expert.png`` (a strip)."""
+    import numpy as np
+    from PIL import Image
+
     from rapac_rl.data import load_demos
 
     from .render import contact_sheet

@@ -34,11 +34,11 @@ def record(task: str, episodes: int, out: str | Path, seed: int = 0,
     Stops early after ``max_attempts`` episodes in total (default ``4 * episodes``).
     """
     import torch
-    from tqdm import tqdm
 
     from rapac_rl.envs.robomimic import RobomimicEnv
     from rapac_rl.envs.robomimic.writer import DemoWriter
     from rapac_rl.experts.robomimic import make_expert, run_episode
+    from rapac_rl.progress import progress_bar
 
     torch.set_num_threads(1)
     env = RobomimicEnv(task, seed=seed, terminate_on_success=False, return_state=True)
@@ -48,8 +48,7 @@ def record(task: str, episodes: int, out: str | Path, seed: int = 0,
     Path(out).parent.mkdir(parents=True, exist_ok=True)
     with DemoWriter(out, env.env_args) as writer:
         k = int(writer.data.attrs.get("next_episode", 0))
-        bar = tqdm(total=episodes, initial=len(writer), desc=f"{task} demos",
-                   disable=not progress)
+        bar = progress_bar(episodes, f"{task} demos", initial=len(writer), disable=not progress)
         while len(writer) < episodes and k < max_attempts:
             ep = run_episode(env, expert, seed=seed + k)
             if ep.success or keep_failures:

@@ -31,10 +31,10 @@ def summarise(records: list[dict]) -> dict:
 def evaluate(task: str, episodes: int, out: Path, seed: int = 0) -> dict:
     """Runs the missing episodes of ``task`` and returns the summary (also in the JSON)."""
     import torch
-    from tqdm import tqdm
 
     from rapac_rl.envs.robomimic import RobomimicEnv
     from rapac_rl.experts.robomimic import make_expert, run_episode
+    from rapac_rl.progress import progress_bar
 
     torch.set_num_threads(1)
     path = out / f"{task}.json"
@@ -42,13 +42,15 @@ def evaluate(task: str, episodes: int, out: Path, seed: int = 0) -> dict:
     env = RobomimicEnv(task, seed=seed, terminate_on_success=False)
     expert = make_expert(env)
     out.mkdir(parents=True, exist_ok=True)
-    for i in tqdm(range(len(records), episodes), initial=len(records), total=episodes,
-                  desc=task):
+    bar = progress_bar(episodes, task, initial=len(records))
+    for i in range(len(records), episodes):
         ep = run_episode(env, expert, seed=seed + i)
         records.append(dict(episode=i, seed=seed + i, success=ep.success, length=ep.length,
                             final_stage=ep.final_stage, stages=ep.stages))
         summary = summarise(records)
         write_json_atomic(path, dict(task=task, seed=seed, summary=summary, episodes=records))
+        bar.update(1)
+    bar.close()
     return summarise(records[:episodes])
 
 

@@ -302,22 +302,22 @@ def format_ablation_table(
         (f"Overall ({low[0]}-{high[-1]})", low + high),
         *[(f"d={d}", [d]) for d in selected],
     ]
+    averages = {(method, name): delay_range_average(records, method, delays)
+                for _, method in rows for name, delays in ranges}
+    seeds_seen = sorted({len(per_seed) for per_seed in averages.values() if per_seed})
+    several = bool(seeds_seen) and seeds_seen[-1] > 1
     width = max(len(label) for label, _ in rows) + 2
     lines = ["Method".ljust(width) + "".join(name.rjust(16) for name, _ in ranges)]
-    seeds_seen = set()
     for label, method in rows:
         cells = []
-        for _, delays in ranges:
-            per_seed = delay_range_average(records, method, delays)
-            seeds_seen.add(len(per_seed))
+        for name, _ in ranges:
+            per_seed = averages[(method, name)]
             if per_seed:
                 mean, std = _mean_std([100 * v for v in per_seed.values()])
-                cells.append(f"{mean:.1f} +- {std:.1f}".rjust(16))
+                cells.append((f"{mean:.1f} +- {std:.1f}" if several else f"{mean:.1f}").rjust(16))
             else:
                 cells.append("-".rjust(16))
         lines.append(label.ljust(width) + "".join(cells))
-    lines.append(
-        f"success rate (%): within each seed averaged over tasks and delays, then mean +- std across "
-        f"{'/'.join(str(n) for n in sorted(seeds_seen))} seed(s)"
-    )
+    spread = f"then mean +- std across {'/'.join(map(str, seeds_seen))} seeds" if several else "one seed"
+    lines.append(f"success rate (%): within each seed averaged over tasks and delays, {spread}")
     return "\n".join(lines)

@@ -32,7 +32,7 @@ import time
 from collections.abc import Iterator
 from pathlib import Path
 
-from rapac_rl.arguments import ArgumentParser, non_negative_int, positive_int
+from rapac_rl.arguments import ArgumentParser, non_negative_float, non_negative_int, positive_int
 
 KINDS = ("base", "rapac", "a2c2")
 
@@ -104,7 +104,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="seed of the initialisation and the sampled batches, >= 0 (default: 0)")
     parser.add_argument("--save-every", type=positive_int, default=1000,
                         help="steps between checkpoints (default: 1000)")
-    parser.add_argument("--save-minutes", type=float, default=1.0,
+    parser.add_argument("--save-minutes", type=non_negative_float, default=1.0,
                         help="also write OUT/latest.pt when this many minutes passed since the last one "
                         "(default: 1; it is written on Ctrl-C too)")
     parser.add_argument("--log-every", type=int, default=50, help="steps between logged losses (default: 50)")

@@ -248,6 +248,10 @@ def test_table_uses_method_names_in_the_papers_order_and_std_only_with_several_s
     table = format_table(summarize(cells), [0], {m.name: m.label for m in LEARNED_METHODS.values()})
     assert [line.split()[1] for line in table.splitlines()[1:5]] == ["Naive", "RTC", "A2C2", "RAPAC-DP"]
     assert "0.500 +-0.000 [0.112]" in table and "across 2 seeds" in table
+    from rapac_rl.results import format_ablation_table
+
+    one_seed = format_ablation_table([c for c in cells if c["seed"] == 0], [("Naive", "naive")], [0], [0], [0])
+    assert one_seed.splitlines()[1].split() == ["Naive", "50.0", "50.0", "50.0", "50.0"] and "one seed" in one_seed
 
 
 def test_plot_keeps_equal_lines_apart_and_shows_the_standard_error():

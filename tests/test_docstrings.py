@@ -50,6 +50,9 @@ MODULES = [
     "rapac_rl.transforms.observation_history",
     "rapac_rl.transforms.episode_budget",
     "rapac_rl.atomic_files",
+    "rapac_rl.results",
+    "rapac_rl.progress",
+    "rapac_rl.arguments",
 ]
 
 

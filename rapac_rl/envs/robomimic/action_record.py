@@ -124,7 +124,7 @@ def replay_action_record(path: str | Path, out: str | Path, workers: int = 1, fi
     A partly written ``out`` (an interrupted replay) is continued. Raises ``RuntimeError``
     naming the demo whose replayed states or outcome differ from the record's.
     """
-    from tqdm.auto import tqdm
+    from rapac_rl.progress import progress_bar
 
     from .suite import make_suite_env
 
@@ -139,7 +139,7 @@ def replay_action_record(path: str | Path, out: str | Path, workers: int = 1, fi
         if done and [int(writer.data[n].attrs["seed"]) for n in writer.demos] != [d["seed"] for d in demos[:done]]:
             raise RuntimeError(f"{out} holds other demos than {path}; write the replay to another file")
         todo = demos[done:]
-        bar = tqdm(total=len(demos), initial=done, desc=f"{meta['task']} replay", disable=not progress)
+        bar = progress_bar(len(demos), f"{meta['task']} replay", initial=done, disable=not progress)
         with ProcessPoolExecutor(max(1, workers), mp_context=multiprocessing.get_context("spawn"),
                                  initializer=_start_worker, initargs=(meta["task"], meta["seed"])) as pool:
             for demo, (steps, xml, success) in zip(todo, pool.map(_replay, todo)):

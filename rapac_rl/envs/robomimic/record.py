@@ -37,12 +37,12 @@ def record(task: str, episodes: int, out: str | Path, seed: int = 0,
     Stops early after ``max_attempts`` episodes in total (default ``4 * episodes``).
     """
     import torch
-    from tqdm import tqdm
 
     from rapac_rl.envs.robomimic import RobomimicEnv
     from rapac_rl.envs.robomimic.action_record import write_run_attrs
     from rapac_rl.envs.robomimic.writer import DemoWriter
     from rapac_rl.experts.robomimic import make_expert, run_episode
+    from rapac_rl.progress import progress_bar
 
     torch.set_num_threads(1)
     env = RobomimicEnv(task, seed=seed, terminate_on_success=False, return_state=True)
@@ -57,8 +57,7 @@ def record(task: str, episodes: int, out: str | Path, seed: int = 0,
             raise SystemExit(f"error: {out} holds demos of {recorded or 'an unnamed run'}, not task {task!r} with "
                              f"--seed {seed}; use another --out")
         write_run_attrs(writer, task, seed, k)
-        bar = tqdm(total=episodes, initial=len(writer), desc=f"{task} demos",
-                   disable=not progress)
+        bar = progress_bar(episodes, f"{task} demos", initial=len(writer), disable=not progress)
         while len(writer) < episodes and k < max_attempts:
             ep = run_episode(env, expert, seed=seed + k)
             if ep.success or keep_failures:

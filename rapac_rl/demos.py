@@ -25,19 +25,21 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from rapac_rl.arguments import non_negative_int, positive_int
+
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(
         prog="python -m rapac_rl.demos",
         description="Record delay-free MPPI expert episodes of a Kinetix level (resumable).")
     parser.add_argument("env", help="kinetix/<level>, e.g. kinetix/cartpole_thrust")
-    parser.add_argument("--episodes", type=int, help="episodes in all (default 500, or the "
+    parser.add_argument("--episodes", type=positive_int, help="episodes in all (default 500, or the "
                         "record's count with --from-record)")
     parser.add_argument("--out", type=Path, required=True, help="output folder")
-    parser.add_argument("--seed", type=int, help="run seed (default 0, or the record's); episode e "
+    parser.add_argument("--seed", type=non_negative_int, help="run seed (default 0, or the record's); episode e "
                         "uses episode_seed(seed, e) for the action noise and the planner")
-    parser.add_argument("--workers", type=int, default=1, help="processes (default 1)")
-    parser.add_argument("--chunk", type=int, default=10, help="episodes per stored chunk")
+    parser.add_argument("--workers", type=positive_int, default=1, help="processes (default 1)")
+    parser.add_argument("--chunk", type=positive_int, default=10, help="episodes per stored chunk")
     parser.add_argument("--samples", type=int, help="override the planner's sample count")
     parser.add_argument("--horizon", type=int, help="override the planning horizon")
     parser.add_argument("--from-record", type=Path, metavar="NPZ", help="replay the episodes "

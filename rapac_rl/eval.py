@@ -205,8 +205,8 @@ def checkpoint_hashes(args: argparse.Namespace, methods: list[str]) -> dict[tupl
                 path = checkpoint_path(MethodContext(task, seed, args.horizon, args.execute, args.checkpoints), name)
                 try:
                     hashes[(task, seed, name)] = {str(f): file_hash(f) for f in loaded_files(path, task=task)}
-                except FileNotFoundError:
-                    problems.append(f"{path} is missing")
+                except FileNotFoundError as error:  # the checkpoint, or the base an adapter names
+                    problems.append(f"{path} is missing" if not path.exists() else str(error))
                 except CheckpointError as error:
                     problems.append(str(error))
     if problems:
@@ -337,9 +337,8 @@ def report(work: Plan, store) -> None:
 
 def plot_title(records: list[dict]) -> str:
     first, seeds = records[0], len({r["seed"] for r in records})
-    return (f"Success rate vs inference delay\nchunks of H = {first['horizon']} actions, a request every "
-            f"K = {first['execute']} steps; {seeds} seed{'s' * (seeds > 1)} x {first['episodes']} episodes; "
-            "bars: standard error")
+    return (f"Success rate vs inference delay\nchunk H = {first['horizon']}, a request every K = {first['execute']} "
+            f"steps\n{seeds} seed{'s' * (seeds > 1)} x {first['episodes']} episodes, bars: standard error")
 
 
 def main(argv: list[str] | None = None) -> int:

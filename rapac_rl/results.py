@@ -7,6 +7,7 @@ import json
 import math
 import os
 import statistics
+import textwrap
 from collections import defaultdict
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -28,7 +29,8 @@ PROTOCOL = 2
 the first episode of every env copy started from an unseeded state; on gym/Pendulum-v1 that
 state came from fresh OS entropy and no two runs gave the same numbers. 2: every episode
 starts seeded. Kinetix resets draw no random numbers, so there protocol 1 gave protocol 2's
-numbers (docs/eval.md, "Cell identity").
+numbers (docs/eval.md, "Cell identity"). Raise it with every change that alters the numbers
+the same settings give (executor, rollouts, simulators, policies' sampling).
 """
 
 SAME_AS_CURRENT = {1: ("kinetix/",)}
@@ -267,7 +269,8 @@ def draw_success_vs_delay(summary: dict, title: str, labels: dict[str, str] | No
     for ax in list(axes.flat)[len(tasks):]:
         ax.axis("off")
     axes.flat[0].legend(fontsize="small")
-    fig.suptitle(title, fontsize="medium")
+    width = int(fig.get_figwidth() * 11)  # characters of a medium-size title line across the figure
+    fig.suptitle("\n".join(textwrap.fill(line, width) for line in title.splitlines()), fontsize="medium")
     fig.tight_layout()
     return fig
 

@@ -35,24 +35,41 @@ import functools
 import pstats
 import time
 
-#: (row, substrings of cProfile's "file:line(function)" keys whose cumulative times add up)
+#: (row, the functions whose cumulative times add up: "module:Qualified.name", or a built-in's profile name)
 PROFILE_ROWS = [
-    ("robosuite step", ["robosuite/environments/base.py", "(step)"]),
-    ("  OSC controller (per substep)", ["robosuite/environments/robot_env.py", "(_pre_action)"]),
-    ("  mj_step1 + mj_step2", ["mujoco._functions.mj_step"]),
-    ("  observables (per substep)", ["robosuite/environments/base.py", "(_update_observables)"]),
-    ("  observation dict", ["robosuite/environments/base.py", "(_get_observations)"]),
-    ("  reward, success (post-action)", ["robosuite/environments/base.py", "(_post_action)"]),
-    ("robosuite reset", ["robosuite/environments/base.py", "(reset)"]),
-    ("env: observation TensorDict", ["rapac_rl/envs/robomimic/env.py", "(_output)"]),
-    ("env: success check", ["rapac_rl/envs/robomimic/env.py", "(success)"]),
-    ("policy (ChunkActor)", ["rapac_rl/policies/chunk_actor.py", "(forward)"]),
-    ("  transformer forward passes", ["rapac_rl/policies/dit.py", "(forward)"]),
-    ("executor (DelayedActionChunk)", ["rapac_rl/transforms/delayed_action_chunk.py", "(_step)"]),
+    ("robosuite step", ["robosuite.environments.base:MujocoEnv.step"]),
+    ("  OSC controller (per substep)", ["robosuite.environments.robot_env:RobotEnv._pre_action"]),
+    ("  mj_step1 + mj_step2", ["<built-in method mujoco._functions.mj_step1>",
+                               "<built-in method mujoco._functions.mj_step2>"]),
+    ("  observables (per substep)", ["robosuite.environments.base:MujocoEnv._update_observables"]),
+    ("  observation dict", ["robosuite.environments.base:MujocoEnv._get_observations"]),
+    ("  reward, success (post-action)", ["robosuite.environments.base:MujocoEnv._post_action"]),
+    ("robosuite reset", ["robosuite.environments.base:MujocoEnv.reset"]),
+    ("env: observation TensorDict", ["rapac_rl.envs.robomimic.env:RobomimicEnv._output"]),
+    ("env: success check", ["rapac_rl.envs.robomimic.env:RobomimicEnv.success"]),
+    ("policy (ChunkActor)", ["rapac_rl.policies.chunk_actor:ChunkActor.forward"]),
+    ("  transformer forward passes", ["rapac_rl.policies.dit:DiffusionTransformer.forward"]),
+    ("executor (DelayedActionChunk)", ["rapac_rl.transforms.delayed_action_chunk:DelayedActionChunk._inv_call",
+                                       "rapac_rl.transforms.delayed_action_chunk:DelayedActionChunk._step",
+                                       "rapac_rl.transforms.delayed_action_chunk:DelayedActionChunk._reset"]),
 ]
 #: rows that do not nest inside one another: the rest of the wall time is torchrl's
 TOP_LEVEL = ("robosuite step", "robosuite reset", "env: observation TensorDict", "env: success check",
              "policy (ChunkActor)", "executor (DelayedActionChunk)")
+
+
+def profile_key(target: str) -> tuple:
+    """cProfile's key of a function named ``"module:Qualified.name"`` (or of a built-in, by its name)."""
+    if target.startswith("<built-in"):
+        return ("~", 0, target)
+    import importlib
+
+    module, _, qualname = target.partition(":")
+    obj = importlib.import_module(module)
+    for part in qualname.split("."):
+        obj = getattr(obj, part)
+    code = obj.__code__
+    return (code.co_filename, code.co_firstlineno, code.co_name)
 
 
 def run_cell(args, workers: int, num_envs: int, parallel: bool, progress: bool = False) -> tuple[float, list]:
@@ -85,9 +102,8 @@ def profile(args) -> None:
     seconds, records = run_cell(args, 1, args.num_envs, parallel=False, progress=True)
     profiler.disable()
     stats = pstats.Stats(profiler).stats
-    cumulative = {row: sum(entry[3] for key, entry in stats.items()
-                           if all(part in f"{key[0]}:{key[1]}({key[2]})" for part in parts))
-                  for row, parts in PROFILE_ROWS}
+    cumulative = {row: sum(stats[key][3] for key in map(profile_key, targets) if key in stats)
+                  for row, targets in PROFILE_ROWS}
     steps = sum(r.length for r in records)
     print(f"robomimic/{args.task} {args.method} d={args.delay}: {len(records)} episodes, {steps} control steps kept, "
           f"{args.num_envs} copies in this process, {seconds:.1f} s under cProfile ({summary(records)})")

@@ -12,17 +12,17 @@ from torchrl.modules import MultiStepActorWrapper
 
 from counting_env import CountingChunkPolicy, CountingEnv, chunk_policy
 from rapac_rl.policies import ChunkActor
-from rapac_rl.transforms import DelayedActionChunk, FixedDelay, UniformDelay
+from rapac_rl.transforms import DelayedActionChunk, FixedDelay, LastDelay, OracleDelay, QuantileDelay, UniformDelay
 
 
 def make_actor(horizon: int) -> ChunkActor:
     return ChunkActor(CountingChunkPolicy(horizon))
 
 
-def rollout(H, K, delay, alignment, steps=60, num_envs=3, seed=0, min_len=3, max_len=20):
+def rollout(H, K, delay, alignment, steps=60, num_envs=3, seed=0, min_len=3, max_len=20, estimator=None):
     env = TransformedEnv(
         CountingEnv(num_envs, min_len=min_len, max_len=max_len),
-        DelayedActionChunk(H, K, delay, alignment=alignment),
+        DelayedActionChunk(H, K, delay, alignment=alignment, estimator=estimator),
     )
     env.set_seed(seed)
     return env.rollout(steps, make_actor(H), break_when_any_done=False)
@@ -31,9 +31,14 @@ def rollout(H, K, delay, alignment, steps=60, num_envs=3, seed=0, min_len=3, max
 def reference(data, H, K, d_max, alignment):
     """Replays the timeline for each env from the observations and the announced delays.
 
+    Where the executor estimates delays, the announced delay is the estimate ``e`` and
+    ``("executor", "delay")`` the true ``d``: the response is installed at ``t + max(d, e)``
+    as chunk[max(d - e, 0):] (response alignment) or chunk[max(d, e):] (request alignment).
+
     Returns the expected request flags, pending actions and masks, and executed actions.
     """
     obs, delays = data["observation"], data["pending", "delay"].squeeze(-1)
+    true_delays = data.get(("executor", "delay"), data["pending", "delay"]).squeeze(-1)
     num_envs, steps = obs.shape[:2]
     expected = {
         "request": torch.zeros(num_envs, steps, dtype=torch.bool),
@@ -49,9 +54,9 @@ def reference(data, H, K, d_max, alignment):
             if inflight is not None and inflight[0] == t:
                 queue, inflight = inflight[1], None
             if t % K == 0:
-                d = int(delays[i, g])
+                d, d_true = int(delays[i, g]), int(true_delays[i, g])
                 if t == 0:
-                    assert d == 0, "the first request after a reset has delay 0"
+                    assert d == d_true == 0, "the first request after a reset has delay 0"
                 pending = [queue[j] if j < len(queue) else (queue[-1] if queue else last) for j in range(d)]
                 expected["request"][i, g] = True
                 for j, a in enumerate(pending):
@@ -60,11 +65,12 @@ def reference(data, H, K, d_max, alignment):
                 td = data[i, g].select("observation", ("pending", "mask")).unsqueeze(0).clone()
                 td["pending", "mask"] = expected["mask"][i, g].unsqueeze(0)
                 chunk = list(chunk_policy(td, H)["action_chunk"][0])
-                aligned = chunk if alignment == "response" else chunk[d:]
-                if d == 0:
+                offset = max(d_true - d, 0) if alignment == "response" else max(d_true, d)
+                aligned = chunk[offset:]
+                if max(d, d_true) == 0:
                     queue = aligned
                 else:
-                    inflight = (t + d, aligned)
+                    inflight = (t + max(d, d_true), aligned)
             if queue:
                 last = queue.pop(0)
             else:
@@ -188,3 +194,77 @@ def test_per_step_corrector_composes_with_executor():
     torch.testing.assert_close(data["next", "executed_action"], data["next", "received"])
     torch.testing.assert_close(data["next", "executed_action"] - 1000 * index.double(),
                                plain["next", "executed_action"])
+
+
+# ---------------------------------------------------------------- delay estimation
+PUBLIC = ["request", ("pending", "actions"), ("pending", "mask"), ("pending", "delay"), ("queue", "actions"),
+          ("queue", "mask"), ("next", "executed_action"), ("next", "received"), ("executor", "chunk_index"),
+          ("next", "executor", "starved_steps")]
+
+
+@pytest.mark.parametrize("alignment", ["response", "request"])
+def test_exact_estimate_reproduces_the_executor_without_estimator(alignment):
+    plain = rollout(8, 4, UniformDelay(0, 4), alignment, steps=120, num_envs=4, min_len=10, max_len=50)
+    oracle = rollout(8, 4, UniformDelay(0, 4), alignment, steps=120, num_envs=4, min_len=10, max_len=50,
+                     estimator=OracleDelay())
+    for key in PUBLIC:
+        torch.testing.assert_close(oracle[key], plain[key], msg=f"{key} differs")
+    torch.testing.assert_close(oracle["executor", "delay"], oracle["pending", "delay"])
+
+
+@pytest.mark.parametrize("alignment", ["response", "request"])
+@pytest.mark.parametrize("estimator", [OracleDelay(bias=-1), OracleDelay(bias=1), OracleDelay(noise=1.5),
+                                       LastDelay(initial=2), QuantileDelay(0.75, window=3)], ids=repr)
+def test_estimated_delays_match_reference(alignment, estimator):
+    data = rollout(8, 4, UniformDelay(0, 4), alignment, steps=150, num_envs=4, min_len=20, max_len=60,
+                   estimator=estimator)
+    requests = data["request"] & (data["executor", "step"] > 0)
+    error = data["pending", "delay"][requests] - data["executor", "delay"][requests]
+    assert (error != 0).any(), "the rollout must have mis-estimated delays"
+    check_against_reference(data, 8, 4, 4, alignment)
+
+
+def test_early_response_is_held_until_its_estimated_step():
+    # true d = 1, announced d_hat = 3: the response is installed at t + 3, as with d = 3
+    held = rollout(8, 4, 1, "response", steps=40, min_len=40, max_len=40, estimator=OracleDelay(bias=2))
+    late_known = rollout(8, 4, 3, "response", steps=40, min_len=40, max_len=40)
+    for key in PUBLIC:
+        torch.testing.assert_close(held[key], late_known[key], msg=f"{key} differs")
+    # the chunk requested at t = 4 encodes its request step (100 * 4) and runs from t = 7 on
+    executed = held["next", "executed_action"][0, :, 0]
+    assert executed[4:7].tolist() == [4.0 + 0.001 * 0, 5.0, 6.0]
+    assert executed[7:11].tolist() == pytest.approx([400.003, 401.003, 402.003, 403.003])
+
+
+@pytest.mark.parametrize("alignment,first", [("response", 402.001), ("request", 403.001)])
+def test_late_response_drops_the_elapsed_steps_of_its_chunk(alignment, first):
+    # true d = 3, announced d_hat = 1: steps 5 and 6 go on with the old queue, and the
+    # chunk requested at t = 4 runs from t = 7 on with the entries for t = 5, 6 dropped
+    data = rollout(8, 4, 3, alignment, steps=40, min_len=40, max_len=40, estimator=OracleDelay(bias=-2))
+    executed = data["next", "executed_action"][0, :, 0]
+    old = executed[4].item()
+    assert executed[5:7].tolist() == pytest.approx([old + 1, old + 2]), "the old queue goes on while late"
+    assert executed[7:9].tolist() == pytest.approx([first, first + 1])
+    assert (data["pending", "delay"][0, 4] == 1).all() and (data["executor", "delay"][0, 4] == 3).all()
+    index = data["executor", "chunk_index"][0, 7].item()
+    assert index == (2 if alignment == "response" else 3), "the queue head's index in its chunk"
+
+
+def test_measured_delays_of_the_episode_feed_the_estimator():
+    data = rollout(8, 4, UniformDelay(0, 4), "response", steps=150, num_envs=3, min_len=10, max_len=30,
+                   estimator=LastDelay(initial=4))
+    check_against_reference(data, 8, 4, 4, "response")
+    for i in range(3):
+        request = (data["request"][i] & (data["executor", "step"][i] > 0)).squeeze(-1)
+        true, estimate = data["executor", "delay"][i, request, 0], data["pending", "delay"][i, request, 0]
+        steps = data["executor", "step"][i, request, 0]
+        # a request is measured by the next request of its episode; the estimate is the last measurement
+        measured = [int(true[j]) for j in range(len(steps) - 1) if steps[j + 1] == steps[j] + 4]
+        expected, last = [], 4
+        for j in range(len(steps)):
+            last = 4 if steps[j] == 4 else last
+            expected.append(last)
+            if j + 1 < len(steps) and steps[j + 1] == steps[j] + 4:
+                last = int(true[j])
+        assert estimate.tolist() == expected
+        assert len(measured) > 5 and (steps == 4).sum() > 1, "several episodes with measurements"

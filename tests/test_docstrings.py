@@ -9,6 +9,7 @@ import pytest
 
 MODULES = [
     "rapac_rl.transforms.delay_models",
+    "rapac_rl.transforms.delay_estimators",
     "rapac_rl.transforms.delayed_action_chunk",
     "rapac_rl.transforms.action_noise",
     "rapac_rl.policies.chunk_actor",

@@ -7,8 +7,9 @@ from tensordict import TensorDictBase
 from tensordict.utils import NestedKey
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 
+from rapac_rl.transforms.delay_estimators import DelayEstimator
 from rapac_rl.transforms.delay_models import DelayModel, as_delay_model
-from rapac_rl.transforms.seeding import SeededTransform
+from rapac_rl.transforms.seeding import SeededTransform, derive_seed
 
 ALIGNMENTS = ("response", "request")
 
@@ -35,6 +36,25 @@ class DelayedActionChunk(SeededTransform):
     and counts a starved step. The base env's action is driven by the executor: the
     transformed env's action is ``"action_chunk"``.
 
+    With an ``estimator`` (:mod:`~rapac_rl.transforms.delay_estimators`) the executor does
+    not tell the policy the true delay ``d`` of a request but its estimate ``d_hat``, made
+    before the response arrives: the pending actions and ``("pending", "delay")`` are built
+    for ``d_hat``, and the pending actions always execute, as announced. The response is
+    installed at ``t + max(d, d_hat)`` and aligned to the actual time:
+
+    - early (``d < d_hat``): it is held until ``t + d_hat``, its estimated step, and
+      installed as if the delay had been ``d_hat``;
+    - late (``d > d_hat``): the steps ``t + d_hat .. t + d - 1`` go on with the queue
+      beyond the pending actions (its last action repeated, counted as starved, where it
+      runs out); at ``t + d`` the chunk's entries for the elapsed steps are dropped:
+      queue = chunk[d - d_hat:H] with ``"response"`` alignment (chunk[0] was planned
+      for ``t + d_hat``), chunk[d:H] with ``"request"`` alignment (chunk[0] was planned for ``t``).
+
+    ``d_hat == d`` is the executor without an estimator. A request's true delay is
+    measured by the next request of its episode and fed to the estimator; a reset starts
+    with no measurements (the estimator's ``initial`` estimate) and the first request
+    after it, served at delay 0, is not measured.
+
     Keys written (all declared in the observation and state specs; the executor keeps no
     state on itself, so batched envs, ``ParallelEnv`` and collectors work unchanged):
 
@@ -47,7 +67,9 @@ class DelayedActionChunk(SeededTransform):
       queue holds fewer than ``d``, the pending entries go on with its last action repeated.
     - ``("next", "executed_action")`` ``[*B, A]``: the action the base env executed.
     - ``("executor", ...)``: the in-flight chunk, its countdown, the step count since the
-      reset, the index within its chunk of the queue head, and the starved steps of the episode.
+      reset, the index within its chunk of the queue head, and the starved steps of the episode;
+      with an estimator also ``"delay"`` (the true delay of the latest request) and the
+      latest measured delays (``"measured_delays"``, oldest first, ``"measured_count"`` of them valid).
 
     Per-step correctors (A2C2) compose without forking the executor: in
     ``Compose(corrector, DelayedActionChunk(...))`` the corrector's ``inv`` runs after the
@@ -62,6 +84,8 @@ class DelayedActionChunk(SeededTransform):
         max_delay: pending slots ``d_max``; ``delay <= max_delay <= K``. Defaults to K, so
             the pending entries have the same shape whatever the delay.
         alignment: ``"response"`` or ``"request"``.
+        estimator: a :class:`~rapac_rl.transforms.DelayEstimator`; the policy is told its
+            estimate instead of the true delay. Defaults to None: the policy is told the true delay.
 
     Keyword Args:
         action_key: the base env's action key. Defaults to the base env's (``"action"``).
@@ -94,6 +118,7 @@ class DelayedActionChunk(SeededTransform):
         delay: int | DelayModel,
         max_delay: int | None = None,
         alignment: str = "response",
+        estimator: DelayEstimator | None = None,
         *,
         action_key: NestedKey | None = None,
         chunk_key: NestedKey = "action_chunk",
@@ -127,6 +152,13 @@ class DelayedActionChunk(SeededTransform):
         if alignment not in ALIGNMENTS:
             raise ValueError(f"alignment must be one of {ALIGNMENTS}, got alignment={alignment!r}")
         self.alignment = alignment
+        if estimator is not None and not isinstance(estimator, DelayEstimator):
+            raise TypeError(f"estimator must be a DelayEstimator or None, got estimator={estimator!r}")
+        self.estimator = estimator
+        if estimator is not None:
+            # estimate noise has its own stream, so the true delays do not depend on the estimator
+            self.estimate_generator = torch.Generator()
+            self.estimate_generator.manual_seed(int(torch.randint(0, 2**62, ())))
         self._action_key = action_key
         self.chunk_key = chunk_key
         self.request_key = request_key
@@ -136,9 +168,15 @@ class DelayedActionChunk(SeededTransform):
         self.executed_action_key = executed_action_key
         self.state_keys = {
             k: _key(state_key, k)
-            for k in ("inflight", "arrival_in", "step", "chunk_index", "starved_steps")
+            for k in ("inflight", "arrival_in", "step", "chunk_index", "starved_steps", "delay",
+                      "measured_delays", "measured_count")
         }
         self.executed_index_key = executed_index_key
+
+    def seed(self, seed: int) -> None:
+        super().seed(seed)
+        if self.estimator is not None:
+            self.estimate_generator.manual_seed(derive_seed(seed, self.seed_salt + 1))
 
     @property
     def action_key(self) -> NestedKey:
@@ -163,7 +201,7 @@ class DelayedActionChunk(SeededTransform):
             return Unbounded(shape=(*shape, *n, *A), dtype=dtype, device=device)
 
         big = torch.iinfo(torch.int64).max
-        return {
+        specs = {
             self.request_key: flags(1),
             self.pending_keys["actions"]: actions(D),
             self.pending_keys["mask"]: flags(D),
@@ -177,6 +215,14 @@ class DelayedActionChunk(SeededTransform):
             self.state_keys["chunk_index"]: count(big),
             self.state_keys["starved_steps"]: count(big),
         }
+        if self.estimator is not None:
+            specs[self.state_keys["delay"]] = count(D)
+            if self.estimator.window:
+                window = self.estimator.window
+                specs[self.state_keys["measured_delays"]] = Bounded(
+                    0, D, shape=(*shape, window), dtype=torch.int64, device=device)
+                specs[self.state_keys["measured_count"]] = count(window)
+        return specs
 
     def transform_input_spec(self, input_spec: Composite) -> Composite:
         shape, device = input_spec.shape, input_spec.device
@@ -246,21 +292,26 @@ class DelayedActionChunk(SeededTransform):
             raise ValueError(f"{self.chunk_key!r} has non-finite values at env indices {rows}")
         return chunk
 
-    def _align(self, chunk: torch.Tensor, delay: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """The queue a response installs, and its mask."""
+    def _offset(self, true_delay: torch.Tensor, estimate: torch.Tensor) -> torch.Tensor:
+        """The index in the chunk of the action that runs when the response is installed.
+
+        The response is installed at ``t + max(d, d_hat)``; chunk[0] was planned for
+        ``t + d_hat`` (response alignment) or for ``t`` (request alignment).
+        """
+        if self.alignment == "response":
+            return (true_delay - estimate).clamp(min=0)
+        return torch.maximum(true_delay, estimate)
+
+    def _align(self, chunk: torch.Tensor, offset: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The queue a response installs (chunk[offset:H]), and its mask."""
         H = self.horizon
         steps = torch.arange(H, device=chunk.device)
-        if self.alignment == "response":
-            return chunk, torch.ones(chunk.shape[:-1], dtype=torch.bool, device=chunk.device)
-        index = (steps + delay).clamp(max=H - 1)
+        index = (steps + offset).clamp(max=H - 1)
         aligned = chunk.gather(-2, index.unsqueeze(-1).expand_as(chunk))
-        return aligned, steps < H - delay
+        return aligned, self._inflight_mask(offset)
 
-    def _inflight_mask(self, delay: torch.Tensor) -> torch.Tensor:
-        steps = torch.arange(self.horizon, device=delay.device)
-        if self.alignment == "response":
-            return torch.ones((*delay.shape[:-1], self.horizon), dtype=torch.bool, device=delay.device)
-        return steps < self.horizon - delay
+    def _inflight_mask(self, offset: torch.Tensor) -> torch.Tensor:
+        return torch.arange(self.horizon, device=offset.device) < self.horizon - offset
 
     def _inv_call(self, tensordict: TensorDictBase) -> TensorDictBase:
         # The hot path of every control step: leaves are read and written through their
@@ -273,17 +324,19 @@ class DelayedActionChunk(SeededTransform):
         inflight, arrival_in = state_td.get("inflight"), state_td.get("arrival_in")
         chunk_index = state_td.get("chunk_index")
         delay = pending_td.get("delay")
+        true_delay = delay if self.estimator is None else state_td.get("delay")
 
         if request.any():
             chunk = self._read_chunk(tensordict, request, queue)
-            aligned, aligned_mask = self._align(chunk, delay)
-            now = request & (delay == 0)
-            later = request & (delay > 0)
+            aligned, aligned_mask = self._align(chunk, self._offset(true_delay, delay))
+            install_in = torch.maximum(true_delay, delay)
+            now = request & (install_in == 0)
+            later = request & (install_in > 0)
             queue = torch.where(now.unsqueeze(-1), aligned, queue)
             queue_mask = torch.where(now, aligned_mask, queue_mask)
             chunk_index = torch.where(now, 0, chunk_index)
             inflight = torch.where(later.unsqueeze(-1), aligned, inflight)
-            arrival_in = torch.where(later, delay, arrival_in)
+            arrival_in = torch.where(later, install_in, arrival_in)
 
         # execute the head (or repeat the last action) and pop it
         has_action = queue_mask[..., :1]
@@ -298,17 +351,21 @@ class DelayedActionChunk(SeededTransform):
         # a response due at the next step replaces the queue before that step executes
         arrives = arrival_in == 1
         if arrives.any():
+            offset = self._offset(true_delay, delay)
             queue = torch.where(arrives.unsqueeze(-1), inflight, queue)
-            queue_mask = torch.where(arrives, self._inflight_mask(delay), queue_mask)
-            start_index = delay if self.alignment == "request" else 0
-            chunk_index = torch.where(arrives, start_index, chunk_index)
+            queue_mask = torch.where(arrives, self._inflight_mask(offset), queue_mask)
+            chunk_index = torch.where(arrives, offset, chunk_index)
         state_td.set("arrival_in", (arrival_in - 1).clamp(min=0))
 
         # schedule the next request and expose its pending actions
         step = state_td.get("step") + 1
         next_request = (step % self.execute) == 0
         if next_request.any():
-            delay = torch.where(next_request, self._sample_delay(next_request), delay)
+            sampled = torch.where(next_request, self._sample_delay(next_request), true_delay)
+            if self.estimator is None:
+                delay = sampled
+            else:
+                delay = self._estimate(state_td, next_request, step, true_delay, sampled, delay)
             pending, pending_mask = self._pending(queue, queue_mask, action, delay)
             pending_td.set("actions", torch.where(next_request.unsqueeze(-1), pending, pending_td.get("actions")))
             pending_td.set("mask", torch.where(next_request, pending_mask, pending_td.get("mask")))
@@ -321,6 +378,23 @@ class DelayedActionChunk(SeededTransform):
         state_td.set("step", step)
         state_td.set("chunk_index", chunk_index)
         return tensordict
+
+    def _estimate(self, state_td, requests, step, previous, true_delay, estimate):
+        """Records the previous request's measured delay, then estimates the next ones."""
+        window = self.estimator.window
+        measured = count = None
+        if window:
+            measured, count = state_td.get("measured_delays"), state_td.get("measured_count")
+            # the request at step - K was measured, unless it was the reset's (served at delay 0)
+            record = requests & (step > self.execute)
+            measured = torch.where(record, torch.cat([measured[..., 1:], previous], -1), measured)
+            count = torch.where(record, (count + 1).clamp(max=window), count)
+            state_td.set("measured_delays", measured)
+            state_td.set("measured_count", count)
+        guess = self.estimator.estimate(measured, count, true_delay, requests, self.max_delay,
+                                        self.estimate_generator)
+        state_td.set("delay", true_delay)
+        return torch.where(requests, guess, estimate)
 
     def _sample_delay(self, requests: torch.Tensor) -> torch.Tensor:
         delay = torch.zeros_like(requests, dtype=torch.int64)
@@ -353,5 +427,6 @@ class DelayedActionChunk(SeededTransform):
     def __repr__(self) -> str:
         return (
             f"{type(self).__name__}(horizon={self.horizon}, execute={self.execute}, delay={self.delay!r}, "
-            f"max_delay={self.max_delay}, alignment={self.alignment!r})"
+            f"max_delay={self.max_delay}, alignment={self.alignment!r}"
+            + (f", estimator={self.estimator!r})" if self.estimator is not None else ")")
         )

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 from pathlib import Path
 
 DEFAULT_TASK = "kinetix/cartpole_thrust"
@@ -88,6 +87,12 @@ def build_parser() -> argparse.ArgumentParser:
                         "the shipped set)")
     parser.add_argument("--ablation", action="store_true",
                         help="run the cumulative variants of the paper's Table I instead of --methods and print that table")
+    parser.add_argument("--backend", choices=("local", "ray"), default="local",
+                        help="local: the cells one after the other in this process; ray: every cell a Ray task "
+                        "(pip install 'rapac-rl[ray]'), a killed worker's cell retried (default: %(default)s)")
+    parser.add_argument("--address", default=None,
+                        help="with --backend ray: the Ray cluster to join ('auto': the one started with ray start; "
+                        "default: a local Ray on this machine's cores). Its workers need rapac_rl and --checkpoints")
     return parser
 
 
@@ -107,12 +112,10 @@ def main(argv: list[str] | None = None) -> int:
         raise SystemExit(f"--delays must lie in 0..execute={args.execute}, got {args.delays}")
 
     import torch
-    from torchrl.envs import Compose
     from tqdm.auto import tqdm
 
-    from rapac_rl.envs import make_env
+    from rapac_rl.eval_cell import EvalCell, run_cell
     from rapac_rl.methods import (
-        MethodContext,
         ablation_rows,
         default_action_noise,
         default_methods,
@@ -127,9 +130,9 @@ def main(argv: list[str] | None = None) -> int:
         plot_success_vs_delay,
         summarize,
     )
-    from rapac_rl.rollouts import collect_episodes, success_rate
-    from rapac_rl.transforms import DelayedActionChunk
 
+    if args.address is not None and args.backend != "ray":
+        raise SystemExit(f"--address {args.address} needs --backend ray")
     if args.noise_scale is not None:
         try:
             check_noise_scale(args.noise_scale)
@@ -157,35 +160,19 @@ def main(argv: list[str] | None = None) -> int:
     todo = [c for c in cells
             if not store.has(task=c[0], method=c[1], delay=c[2], seed=c[3], noise_scale=noise_scales[c[0]])]
     print(f"{', '.join(tasks)}: {len(cells)} cells, {len(cells) - len(todo)} already in {store.path}")
-    for task, name, delay, seed in tqdm(todo, desc="cells"):
-        method = available[name]
-        noise = default_action_noise(task) if args.action_noise is None else args.action_noise
-        built = method.build(MethodContext(task, seed, args.horizon, args.execute, args.checkpoints,
-                                           noise_scales[task]))
+    todo = [
+        EvalCell(task, name, delay, seed, noise_scales[task], args.horizon, args.execute, args.episodes,
+                 default_action_noise(task) if args.action_noise is None else args.action_noise,
+                 args.checkpoints, args.num_envs, args.workers, args.threads)
+        for task, name, delay, seed in todo
+    ]
+    if args.backend == "ray":
+        from rapac_rl.ray_backend import run_cells_on_ray
 
-        def create_env(task=task, noise=noise, delay=delay, built=built):
-            env = make_env(task, num_envs=args.num_envs, action_noise=noise)
-            executor = DelayedActionChunk(args.horizon, args.execute, delay, alignment=built.alignment)
-            return env.append_transform(Compose(built.corrector(), executor) if built.corrector else executor)
-
-        start = time.time()
-        records = collect_episodes(
-            create_env, built.actor, args.episodes,
-            num_workers=args.workers, seed=seed, description=f"{task} {name} d={delay} seed={seed}",
-        )
-        rate, se = success_rate(records)
-        store.add(
-            {
-                "task": task, "method": name, "delay": delay, "seed": seed,
-                "episodes": len(records), "success_rate": rate, "success_se": se,
-                "mean_return": sum(r.episode_return for r in records) / len(records),
-                "starved_steps": sum(r.starved_steps for r in records),
-                "horizon": args.horizon, "execute": args.execute, "action_noise": noise,
-                "noise_scale": noise_scales[task],
-                "description": method.description, "checkpoint": built.checkpoint,
-                "seconds": round(time.time() - start, 2),
-            }
-        )
+        run_cells_on_ray(todo, store.add, address=args.address)
+    else:
+        for cell in tqdm(todo, desc="cells"):
+            store.add(run_cell(cell))
     wanted = [r for r in store.records if r["task"] in tasks and r["method"] in names
               and r["delay"] in args.delays and r["seed"] in args.seeds
               and store.field(r, "noise_scale") == noise_scales[r["task"]]]

@@ -30,7 +30,10 @@ class EpisodeRecord:
     length: int
     starved_steps: int
     delays: list[int] = field(default_factory=list)
-    """The delay of every request of the episode, in order (the first is 0)."""
+    """The delay of every request of the episode, in order (the first is 0), as told to the policy."""
+    true_delays: list[int] | None = None
+    """Where the executor estimates delays: the delay every request really took (``delays``
+    then holds the estimates)."""
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -46,10 +49,11 @@ class EpisodeReducer:
     """
 
     def __init__(self, per_slot: int, success_key=("next", "success"), request_key="request",
-                 delay_key=("pending", "delay"), starved_key=("next", "executor", "starved_steps")):
+                 delay_key=("pending", "delay"), starved_key=("next", "executor", "starved_steps"),
+                 true_delay_key=("executor", "delay")):
         self.per_slot = per_slot
         self.success_key, self.request_key = success_key, request_key
-        self.delay_key, self.starved_key = delay_key, starved_key
+        self.delay_key, self.starved_key, self.true_delay_key = delay_key, starved_key, true_delay_key
         self.records: list[EpisodeRecord] = []
         self._open: dict[int, dict] = {}
         self._finished: dict[int, int] = {}
@@ -67,6 +71,8 @@ class EpisodeReducer:
         starved = batch[self.starved_key].reshape(batch.shape).cpu()
         has_success = self.success_key in batch.keys(True)
         success = batch[self.success_key].reshape(batch.shape).cpu() if has_success else None
+        has_true = self.true_delay_key in batch.keys(True)
+        true_delay = batch[self.true_delay_key].reshape(batch.shape).cpu() if has_true else None
         kept = 0
         for row in range(batch.shape[0]):
             self._finished.setdefault(row, 0)
@@ -74,10 +80,13 @@ class EpisodeReducer:
             ends = done[row].nonzero().flatten().tolist()
             for end in [*ends, None]:
                 stop = batch.shape[1] if end is None else end + 1
-                acc = self._open.setdefault(row, {"return": 0.0, "length": 0, "delays": []})
+                acc = self._open.setdefault(row, {"return": 0.0, "length": 0, "delays": [], "true_delays": []})
                 acc["return"] += float(reward[row, start:stop].sum())
                 acc["length"] += stop - start
-                acc["delays"] += delay[row, start:stop][request[row, start:stop]].tolist()
+                requested = request[row, start:stop]
+                acc["delays"] += delay[row, start:stop][requested].tolist()
+                if has_true:
+                    acc["true_delays"] += true_delay[row, start:stop][requested].tolist()
                 if end is not None:
                     del self._open[row]
                     if self._finished[row] < self.per_slot:
@@ -90,6 +99,7 @@ class EpisodeReducer:
                                 length=acc["length"],
                                 starved_steps=int(starved[row, end]),
                                 delays=acc["delays"],
+                                true_delays=acc["true_delays"] if has_true else None,
                             )
                         )
                         kept += 1

@@ -97,3 +97,11 @@ def test_ablation_flag_runs_the_table_rows(tmp_path, capsys):
     assert main(["--task", "gym/Pendulum-v1", "--ablation", "--delays", "0,4", "--seeds", "0", "--episodes", "2", "--num-envs", "2", "--out", str(tmp_path)]) == 0
     out = capsys.readouterr().out
     assert "Low (0-0)" in out and "+ pending-action sequence" in out
+
+
+def test_ray_backend_without_ray_names_the_extra(tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "ray", None)
+    with pytest.raises(SystemExit, match=r"the optional extra \[ray\]: pip install 'rapac-rl\[ray\]'"):
+        run_eval(tmp_path, "--backend", "ray")
+    with pytest.raises(SystemExit, match="--address auto needs --backend ray"):
+        run_eval(tmp_path, "--address", "auto")

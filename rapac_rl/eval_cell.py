@@ -39,7 +39,8 @@ class EvalCell:
 
     @property
     def label(self) -> str:
-        return f"{self.task} {self.method} d={self.delay} seed={self.seed}"
+        estimate = f" estimate={self.estimator!r}" if self.estimator is not None else ""
+        return f"{self.task} {self.method} d={self.delay}{estimate} seed={self.seed}"
 
 
 def run_cell(cell: EvalCell, progress: bool = True) -> dict:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from rapac_rl.transforms import DelayedActionChunk, LastDelay, OracleDelay, QuantileDelay
+from rapac_rl.transforms import ConstantDelay, DelayedActionChunk, LastDelay, OracleDelay, QuantileDelay
 
 
 def estimate(estimator, measured, count, true=None, max_delay=4, seed=0):
@@ -33,6 +33,11 @@ def test_last_delay_and_margin():
     assert estimate(LastDelay(initial=2, bias=1), measured, count) == [3, 4, 2]
     assert estimate(LastDelay(initial=2, bias=2), measured, count, max_delay=4) == [4, 4, 3], "clipped to max_delay"
     assert estimate(LastDelay(bias=-2), measured, count) == [0, 1, 0], "clipped to 0"
+
+
+def test_constant_delay_ignores_measurements():
+    assert estimate(ConstantDelay(3), [[1], [4]], [1, 1], [0, 4]) == [3, 3]
+    assert estimate(ConstantDelay(3, bias=2), [[1]], [1], [0]) == [4], "clipped to max_delay"
 
 
 def test_oracle_error_has_the_asked_bias_and_noise():
@@ -69,6 +74,8 @@ def test_bad_settings_fail_clearly():
         OracleDelay(noise=-1)
     with pytest.raises(ValueError, match="initial must be a non-negative integer, got initial=1.5"):
         LastDelay(initial=1.5)
+    with pytest.raises(ValueError, match="ConstantDelay needs a non-negative integer, got k=-1"):
+        ConstantDelay(-1)
     with pytest.raises(TypeError, match="estimator must be a DelayEstimator or None, got estimator=2"):
         DelayedActionChunk(8, 4, 2, estimator=2)
 

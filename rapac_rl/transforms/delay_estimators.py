@@ -111,6 +111,31 @@ class OracleDelay(DelayEstimator):
         return f"OracleDelay({self._error_repr()})"
 
 
+class ConstantDelay(DelayEstimator):
+    """The same estimate ``k`` for every request: a configured expected delay.
+
+    ``ConstantDelay(0)`` holds no response: every response is installed when it arrives,
+    and the policy is told that nothing is pending.
+
+    Examples:
+        >>> ConstantDelay(2).estimate(None, None, torch.tensor([[0], [4]]), torch.ones(2, 1, dtype=torch.bool), 4,
+        ...                           torch.Generator()).tolist()
+        [[2], [2]]
+    """
+
+    def __init__(self, k: int, **kwargs):
+        super().__init__(**kwargs)
+        if int(k) != k or k < 0:
+            raise ValueError(f"ConstantDelay needs a non-negative integer, got k={k!r}")
+        self.k = int(k)
+
+    def guess(self, measured, count, true_delay):
+        return torch.full(true_delay.shape, float(self.k), dtype=torch.float64, device=true_delay.device)
+
+    def __repr__(self) -> str:
+        return f"ConstantDelay({', '.join(filter(None, [str(self.k), self._error_repr()]))})"
+
+
 class LastDelay(DelayEstimator):
     """The delay measured on the previous request (``initial`` before the first measurement).
 

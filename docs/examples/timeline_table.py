@@ -1,9 +1,11 @@
 """Prints which chunk's action the executor runs at each step, for d = 0..K.
 
 Chunk c is the answer to the c-th request (c = 0 at the reset); "c.j" is its action j.
-A "*" marks a starved step (the last action repeated).
+A "*" marks a starved step (the last action repeated). With ``--true-delay D`` every
+request really takes D steps and the rows are the estimate d_hat = 0..K the policy is
+told instead (a ``ConstantDelay`` estimator).
 
-Run: python docs/examples/timeline_table.py [--horizon 8 --execute 4 --steps 13]
+Run: python docs/examples/timeline_table.py [--horizon 8 --execute 4 --steps 13] [--true-delay 2]
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase, TransformedEnv
 
-from rapac_rl.transforms import DelayedActionChunk
+from rapac_rl.transforms import ConstantDelay, DelayedActionChunk
 
 
 class Clock(EnvBase):
@@ -55,8 +57,9 @@ def labelled_chunks(horizon: int):
     return policy
 
 
-def timeline(horizon: int, execute: int, delay: int, alignment: str, steps: int) -> list[str]:
-    env = TransformedEnv(Clock(), DelayedActionChunk(horizon, execute, delay, alignment=alignment))
+def timeline(horizon: int, execute: int, delay: int, alignment: str, steps: int, estimate: int | None = None) -> list[str]:
+    estimator = None if estimate is None else ConstantDelay(estimate)
+    env = TransformedEnv(Clock(), DelayedActionChunk(horizon, execute, delay, alignment=alignment, estimator=estimator))
     data = env.rollout(steps, labelled_chunks(horizon))
     executed = data["next", "executed_action"].squeeze(-1).long().tolist()
     starved = torch.diff(data["next", "executor", "starved_steps"].squeeze(-1), prepend=torch.zeros(1, dtype=torch.long))
@@ -68,13 +71,21 @@ def main() -> None:
     parser.add_argument("--horizon", type=int, default=8)
     parser.add_argument("--execute", type=int, default=4)
     parser.add_argument("--steps", type=int, default=13)
+    parser.add_argument("--true-delay", type=int, default=None,
+                        help="every request takes this many steps; the rows are the estimates told to the policy")
     args = parser.parse_args()
+    row = "d" if args.true_delay is None else "d_hat"
     for alignment in ("response", "request"):
-        print(f"\nalignment={alignment!r}, H={args.horizon}, K={args.execute} (requests at t = 0, {args.execute}, ...)\n")
-        print("| d | " + " | ".join(f"t={t}" for t in range(args.steps)) + " |")
+        true = "" if args.true_delay is None else f", true delay d = {args.true_delay}"
+        print(f"\nalignment={alignment!r}, H={args.horizon}, K={args.execute}{true} (requests at t = 0, {args.execute}, ...)\n")
+        print(f"| {row} | " + " | ".join(f"t={t}" for t in range(args.steps)) + " |")
         print("|---" * (args.steps + 1) + "|")
         for d in range(args.execute + 1):
-            print(f"| {d} | " + " | ".join(timeline(args.horizon, args.execute, d, alignment, args.steps)) + " |")
+            if args.true_delay is None:
+                cells = timeline(args.horizon, args.execute, d, alignment, args.steps)
+            else:
+                cells = timeline(args.horizon, args.execute, args.true_delay, alignment, args.steps, estimate=d)
+            print(f"| {d} | " + " | ".join(cells) + " |")
 
 
 if __name__ == "__main__":

@@ -16,18 +16,13 @@ import argparse
 import sys
 from pathlib import Path
 
+from typing import TYPE_CHECKING
+
 from rapac_rl.eval import DEFAULT_CHECKPOINTS, DEFAULT_TASK
 from rapac_rl.results import ResultStore
-from rapac_rl.transforms import (
-    ConstantDelay,
-    DelayEstimator,
-    DelayModel,
-    LastDelay,
-    OracleDelay,
-    QuantileDelay,
-    TraceDelay,
-    UniformDelay,
-)
+
+if TYPE_CHECKING:
+    from rapac_rl.transforms import DelayEstimator, DelayModel
 
 CONTROL_PERIOD_S = 1 / 30
 """Kinetix's control rate, 30 Hz."""
@@ -46,32 +41,34 @@ def heavy_tailed_trace(n: int = 2000, seed: int = 0) -> list[float]:
     return [round(float(x), 6) for x in latencies]
 
 
+DELAY_MODELS = ("uniform 1-3", "trace (heavy tail)")
+"""The labels of the true-delay conditions (:func:`delay_models` builds them)."""
+
+
 def delay_models() -> dict[str, DelayModel]:
     """The true-delay conditions, by label."""
-    return {
-        "uniform 1-3": UniformDelay(1, 3),
-        "trace (heavy tail)": TraceDelay(heavy_tailed_trace(), control_period_s=CONTROL_PERIOD_S),
-    }
+    from rapac_rl.transforms import TraceDelay, UniformDelay
+
+    trace = TraceDelay(heavy_tailed_trace(), control_period_s=CONTROL_PERIOD_S)
+    return dict(zip(DELAY_MODELS, (UniformDelay(1, 3), trace), strict=True))
 
 
 SIMULATED_NOISE = 0.7
 """Std in steps of the noisy simulated estimates: about half of them off by one step or more."""
+SIMULATED_ERRORS = [(bias, noise) for noise in (0.0, SIMULATED_NOISE) for bias in (-1, 0, 1)]
+ESTIMATORS = (*(f"true {bias:+d}" + (f" ~{noise:g}" if noise else "") for bias, noise in SIMULATED_ERRORS),
+              "constant 0", "constant 2", "last", "median of 16", "q0.9 of 16")
+"""The labels of the estimators compared: simulated errors first, then deployable estimators."""
 
 
 def estimators() -> dict[str, DelayEstimator]:
-    """The estimators compared, by label: simulated errors first, then deployable estimators."""
-    simulated = {
-        f"true {bias:+d}" + (f" ~{noise:g}" if noise else ""): OracleDelay(bias=bias, noise=noise)
-        for noise in (0.0, SIMULATED_NOISE) for bias in (-1, 0, 1)
-    }
-    deployable = {
-        "constant 0": ConstantDelay(0),
-        "constant 2": ConstantDelay(2),
-        "last": LastDelay(initial=2),
-        "median of 16": QuantileDelay(0.5, window=16, initial=2),
-        "q0.9 of 16": QuantileDelay(0.9, window=16, initial=3),
-    }
-    return {**simulated, **deployable}
+    """The estimators compared, by label."""
+    from rapac_rl.transforms import ConstantDelay, LastDelay, OracleDelay, QuantileDelay
+
+    simulated = [OracleDelay(bias=bias, noise=noise) for bias, noise in SIMULATED_ERRORS]
+    deployable = [ConstantDelay(0), ConstantDelay(2), LastDelay(initial=2), QuantileDelay(0.5, window=16, initial=2),
+                  QuantileDelay(0.9, window=16, initial=3)]
+    return dict(zip(ESTIMATORS, simulated + deployable, strict=True))
 
 
 class EstimationStore(ResultStore):
@@ -88,10 +85,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--task", default=DEFAULT_TASK, help="a kinetix/<level> (default: %(default)s)")
     parser.add_argument("--methods", default="naive,rapac", help="comma-separated methods (default: %(default)s)")
-    parser.add_argument("--delay-models", default=",".join(delay_models()),
-                        help=f"comma-separated true-delay conditions among {list(delay_models())} (default: all)")
-    parser.add_argument("--estimators", default=",".join(estimators()),
-                        help=f"comma-separated estimators among {list(estimators())} (default: all)")
+    parser.add_argument("--delay-models", default=",".join(DELAY_MODELS),
+                        help=f"comma-separated true-delay conditions among {list(DELAY_MODELS)} (default: all)")
+    parser.add_argument("--estimators", default=",".join(ESTIMATORS),
+                        help=f"comma-separated estimators among {list(ESTIMATORS)} (default: all)")
     parser.add_argument("--seed", type=int, default=0,
                         help="the checkpoints' training seed and the rollout seed (default: %(default)s)")
     parser.add_argument("--episodes", type=int, default=100, help="episodes per cell (default: %(default)s)")
@@ -145,12 +142,15 @@ def plot(rows: list[dict], models: dict, chosen: dict, methods: list[str], path:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
 
     from rapac_rl.atomic_files import atomic_write
+    from rapac_rl.transforms import OracleDelay
 
     by_cell = {(r["delay"], r["estimator"], r["method"]): r for r in rows}
     fig, axes = plt.subplots(1, len(models), figsize=(5.2 * len(models), 3.8), dpi=110, squeeze=False)
     markers = "os^vDPX*"
+    deployable = [(n, e) for n, e in chosen.items() if not isinstance(e, OracleDelay)]
     for ax, (label, model) in zip(axes.flat, models.items()):
         for i, method in enumerate(methods):
             for noise, style in ((0.0, "-"), (SIMULATED_NOISE, "--")):
@@ -160,22 +160,25 @@ def plot(rows: list[dict], models: dict, chosen: dict, methods: list[str], path:
                 if line:
                     ax.errorbar([r["estimate_error_mean"] for r in line], [r["success_rate"] for r in line],
                                 yerr=[r["success_se"] for r in line], color=f"C{i}", linestyle=style, marker=".",
-                                capsize=2, label=f"{method}, true delay + bias" + (f" ~ N(0, {noise:g})" if noise else ""))
-            deployable = [(n, e) for n, e in chosen.items() if not isinstance(e, OracleDelay)]
+                                capsize=2)
             for j, (name, estimator) in enumerate(deployable):
                 r = by_cell.get((repr(model), repr(estimator), method))
                 if r:
                     ax.errorbar(r["estimate_error_mean"], r["success_rate"], yerr=r["success_se"], color=f"C{i}",
-                                marker=markers[j % len(markers)], linestyle="none", markersize=6, capsize=2,
-                                label=f"{method}, {name}")
+                                marker=markers[j % len(markers)], linestyle="none", markersize=6, capsize=2)
         ax.axvline(0, color="grey", linewidth=0.5)
         ax.set(xlabel="mean estimate - true delay (control steps)", ylabel="success rate", ylim=(-0.02, 1.02),
                title=f"true delay: {label}")
         ax.grid(alpha=0.3)
-    axes.flat[-1].legend(fontsize="x-small", loc="center left", bbox_to_anchor=(1.02, 0.5))
+    handles = [Line2D([], [], color=f"C{i}", linewidth=3, label=method) for i, method in enumerate(methods)]
+    handles += [Line2D([], [], color="k", marker=".", label="true delay + bias (-1, 0, +1)"),
+                Line2D([], [], color="k", marker=".", linestyle="--", label=f"... + N(0, {SIMULATED_NOISE:g}) noise")]
+    handles += [Line2D([], [], color="k", marker=markers[j % len(markers)], linestyle="none", label=name)
+                for j, (name, _) in enumerate(deployable)]
+    axes.flat[-1].legend(handles=handles, fontsize="small", loc="center left", bbox_to_anchor=(1.02, 0.5))
     fig.tight_layout()
     with atomic_write(path) as tmp:
-        fig.savefig(tmp)
+        fig.savefig(tmp, bbox_inches="tight")
     plt.close(fig)
 
 

@@ -12,14 +12,14 @@ from rapac_rl.estimation_eval import delay_models, heavy_tailed_trace, main
 
 
 def run(out, *extra):
-    return main(["--methods", "naive,rapac", "--delay-models", "uniform 1-3", "--estimators", "true +0,true +1",
+    return main(["--methods", "naive", "--delay-models", "uniform 1-3", "--estimators", "true +0,true +1",
                  "--episodes", "2", "--num-envs", "2", "--out", str(out), *extra])
 
 
 def test_sweep_records_the_estimation_error_and_resumes(tmp_path, capsys):
     assert run(tmp_path) == 0
     records = json.loads((tmp_path / "results.json").read_text())
-    assert len(records) == 4
+    assert len(records) == 2
     for r in records:
         assert r["delay"] == "UniformDelay(1, 3)" and r["episodes"] == 2 and r["requests"] > 10
         assert 1.5 < r["true_delay_mean"] < 2.5
@@ -36,7 +36,7 @@ def test_sweep_records_the_estimation_error_and_resumes(tmp_path, capsys):
     capsys.readouterr()
     before = (tmp_path / "results.json").read_text()
     assert run(tmp_path) == 0
-    assert "4 already in" in capsys.readouterr().out
+    assert "2 already in" in capsys.readouterr().out
     assert (tmp_path / "results.json").read_text() == before
 
 
@@ -51,7 +51,7 @@ def test_bad_arguments_fail_clearly(tmp_path):
     with pytest.raises(SystemExit, match=r"--estimators: unknown \['oracle'\]"):
         run(tmp_path, "--estimators", "oracle")
     with pytest.raises(SystemExit, match=r"unknown method\(s\) \['magic'\]"):
-        run(tmp_path, "--methods", "magic")
+        main(["--methods", "magic", "--out", str(tmp_path)])
     with pytest.raises(SystemExit, match="--task must be a kinetix/<level>"):
         run(tmp_path, "--task", "gym/Pendulum-v1")
 

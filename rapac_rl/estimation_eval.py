@@ -190,10 +190,8 @@ def main(argv: list[str] | None = None) -> int:
         raise SystemExit(f"--task must be a kinetix/<level> (its 30 Hz control rate sets the trace), got {args.task!r}")
     if args.address is not None and args.backend != "ray":
         raise SystemExit(f"--address {args.address} needs --backend ray")
-    from tqdm.auto import tqdm
-
     from rapac_rl.atomic_files import atomic_write
-    from rapac_rl.eval_cell import EvalCell, run_cell
+    from rapac_rl.eval_cell import EvalCell, run_cells
     from rapac_rl.methods import default_action_noise, default_chunking, default_noise_scale, methods_for
 
     models = pick(args.delay_models, delay_models(), "--delay-models")
@@ -213,13 +211,7 @@ def main(argv: list[str] | None = None) -> int:
     todo = [c for c in cells if not store.has(task=c.task, method=c.method, delay=repr(c.delay),
                                               estimator=repr(c.estimator), seed=c.seed, noise_scale=c.noise_scale)]
     print(f"{args.task}: {len(cells)} cells, {len(cells) - len(todo)} already in {store.path}")
-    if args.backend == "ray":
-        from rapac_rl.ray_backend import run_cells_on_ray
-
-        run_cells_on_ray(todo, store.add, address=args.address)
-    else:
-        for cell in tqdm(todo, desc="cells"):
-            store.add(run_cell(cell))
+    run_cells(todo, store.add, args.backend, args.address)
     wanted = {(args.task, m, repr(model), repr(e), args.seed) for m in methods for model in models.values()
               for e in chosen.values()}
     rows = [r for r in store.records if (r["task"], r["method"], r["delay"], r["estimator"], r["seed"]) in wanted]

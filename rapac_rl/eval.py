@@ -110,11 +110,12 @@ def main(argv: list[str] | None = None) -> int:
     args.execute = execute if args.execute is None else args.execute
     if max(args.delays) > args.execute or min(args.delays) < 0:
         raise SystemExit(f"--delays must lie in 0..execute={args.execute}, got {args.delays}")
+    if args.address is not None and args.backend != "ray":
+        raise SystemExit(f"--address {args.address} needs --backend ray")
 
     import torch
-    from tqdm.auto import tqdm
 
-    from rapac_rl.eval_cell import EvalCell, run_cell
+    from rapac_rl.eval_cell import EvalCell, run_cells
     from rapac_rl.methods import (
         ablation_rows,
         default_action_noise,
@@ -131,8 +132,6 @@ def main(argv: list[str] | None = None) -> int:
         summarize,
     )
 
-    if args.address is not None and args.backend != "ray":
-        raise SystemExit(f"--address {args.address} needs --backend ray")
     if args.noise_scale is not None:
         try:
             check_noise_scale(args.noise_scale)
@@ -166,13 +165,7 @@ def main(argv: list[str] | None = None) -> int:
                  args.checkpoints, args.num_envs, args.workers, args.threads)
         for task, name, delay, seed in todo
     ]
-    if args.backend == "ray":
-        from rapac_rl.ray_backend import run_cells_on_ray
-
-        run_cells_on_ray(todo, store.add, address=args.address)
-    else:
-        for cell in tqdm(todo, desc="cells"):
-            store.add(run_cell(cell))
+    run_cells(todo, store.add, args.backend, args.address)
     wanted = [r for r in store.records if r["task"] in tasks and r["method"] in names
               and r["delay"] in args.delays and r["seed"] in args.seeds
               and store.field(r, "noise_scale") == noise_scales[r["task"]]]

@@ -1,13 +1,15 @@
 """One cell of an evaluation grid (task, method, delay, seed): its settings and the run that gives its record.
 
-``python -m rapac_rl.eval`` runs its cells with :func:`run_cell`, in its own process or
-as Ray tasks (:mod:`rapac_rl.ray_backend`); a cell is a plain picklable value, so the
-record does not depend on where it ran.
+``python -m rapac_rl.eval`` and ``python -m rapac_rl.estimation_eval`` run their cells with
+:func:`run_cells`: :func:`run_cell` one cell after the other in this process, or as Ray
+tasks (:mod:`rapac_rl.ray_backend`). A cell is a plain picklable value, so its record
+does not depend on where it ran.
 """
 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -90,7 +92,22 @@ def run_cell(cell: EvalCell, progress: bool = True) -> dict:
     return record
 
 
-def estimation_error(records) -> dict:
+def run_cells(cells: list[EvalCell], on_record: Callable[[dict], None], backend: str = "local",
+              address: str | None = None) -> None:
+    """Runs ``cells`` one after the other in this process (``"local"``) or as Ray tasks
+    (``"ray"``, :mod:`rapac_rl.ray_backend`), passing each record to ``on_record`` as it finishes."""
+    if backend == "ray":
+        from rapac_rl.ray_backend import run_cells_on_ray
+
+        run_cells_on_ray(cells, on_record, address=address)
+        return
+    from tqdm.auto import tqdm
+
+    for cell in tqdm(cells, desc="cells"):
+        on_record(run_cell(cell))
+
+
+def estimation_error(records: list) -> dict:
     """Estimate minus true delay over the requests of ``records`` but each episode's first."""
     errors = [e - d for r in records for e, d in zip(r.delays[1:], r.true_delays[1:])]
     n = max(len(errors), 1)

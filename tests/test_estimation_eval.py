@@ -60,3 +60,7 @@ def test_help():
     out = subprocess.run([sys.executable, "-m", "rapac_rl.estimation_eval", "--help"], capture_output=True, text=True,
                          check=True).stdout
     assert "--estimators" in out and "--delay-models" in out and "--backend" in out
+    assert "torch" not in subprocess.run(
+        [sys.executable, "-c", "import sys, rapac_rl.estimation_eval; print(' '.join(sys.modules))"],
+        capture_output=True, text=True, check=True,
+    ).stdout.split()

@@ -18,8 +18,7 @@ from pathlib import Path
 
 from typing import TYPE_CHECKING
 
-from rapac_rl.eval import DEFAULT_CHECKPOINTS, DEFAULT_TASK
-from rapac_rl.results import ResultStore
+from rapac_rl.eval import DEFAULT_CHECKPOINTS, DEFAULT_TASK, add_backend_arguments, check_backend
 
 if TYPE_CHECKING:
     from rapac_rl.transforms import DelayEstimator, DelayModel
@@ -71,12 +70,6 @@ def estimators() -> dict[str, DelayEstimator]:
     return dict(zip(ESTIMATORS, simulated + deployable, strict=True))
 
 
-class EstimationStore(ResultStore):
-    """The records of one estimation sweep: a cell is also its estimator."""
-
-    CELL = ("task", "method", "delay", "estimator", "seed", "noise_scale")
-
-
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="python -m rapac_rl.estimation_eval",
@@ -97,9 +90,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help="trained policies, as in python -m rapac_rl.eval (default: %(default)s)")
     parser.add_argument("--out", type=Path, default=Path("runs/delay_estimation"),
                         help="output folder (default: %(default)s)")
-    parser.add_argument("--backend", choices=("local", "ray"), default="local",
-                        help="as in python -m rapac_rl.eval (default: %(default)s)")
-    parser.add_argument("--address", default=None, help="with --backend ray: the Ray cluster to join")
+    parser.add_argument("--threads", type=int, default=1, help="torch CPU threads per process (default: %(default)s)")
+    add_backend_arguments(parser)
     return parser
 
 
@@ -188,33 +180,31 @@ def main(argv: list[str] | None = None) -> int:
         raise SystemExit(f"--episodes must be >= 1, got {args.episodes}")
     if not args.task.startswith("kinetix/"):
         raise SystemExit(f"--task must be a kinetix/<level> (its 30 Hz control rate sets the trace), got {args.task!r}")
-    if args.address is not None and args.backend != "ray":
-        raise SystemExit(f"--address {args.address} needs --backend ray")
-    from rapac_rl.atomic_files import atomic_write
-    from rapac_rl.eval_cell import EvalCell, run_cells
-    from rapac_rl.methods import default_action_noise, default_chunking, default_noise_scale, methods_for
+    check_backend(args)
+    import torch
 
+    from rapac_rl.atomic_files import atomic_write
+    from rapac_rl.eval import Plan, cells_to_run, checkpoint_hashes, make_cell, run_cells
+    from rapac_rl.methods import default_chunking, methods_for
+    from rapac_rl.results import ResultStore
+
+    torch.set_num_threads(args.threads)
     models = pick(args.delay_models, delay_models(), "--delay-models")
     chosen = pick(args.estimators, estimators(), "--estimators")
     methods = [m for m in args.methods.split(",") if m]
     unknown = [m for m in methods if m not in methods_for(args.task)]
     if unknown:
         raise SystemExit(f"unknown method(s) {unknown}; available: {sorted(methods_for(args.task))}")
-    horizon, execute = default_chunking(args.task)
-    noise_scale = default_noise_scale(args.task)
-    store = EstimationStore(args.out / "results.json")
-    cells = [
-        EvalCell(args.task, method, model, args.seed, noise_scale, horizon, execute, args.episodes,
-                 default_action_noise(args.task), args.checkpoints, args.num_envs, estimator=estimator)
-        for model in models.values() for estimator in chosen.values() for method in methods
-    ]
-    todo = [c for c in cells if not store.has(task=c.task, method=c.method, delay=repr(c.delay),
-                                              estimator=repr(c.estimator), seed=c.seed, noise_scale=c.noise_scale)]
-    print(f"{args.task}: {len(cells)} cells, {len(cells) - len(todo)} already in {store.path}")
-    run_cells(todo, store.add, args.backend, args.address)
-    wanted = {(args.task, m, repr(model), repr(e), args.seed) for m in methods for model in models.values()
-              for e in chosen.values()}
-    rows = [r for r in store.records if (r["task"], r["method"], r["delay"], r["estimator"], r["seed"]) in wanted]
+    # the settings python -m rapac_rl.eval's cells are made of, at this study's defaults
+    args.horizon, args.execute = default_chunking(args.task)
+    args.seeds, args.action_noise, args.noise_scale, args.workers, args.sampler = [args.seed], None, None, 1, None
+    task, args.task = args.task, [args.task]
+    hashes = checkpoint_hashes(args, methods)
+    cells = [make_cell(args, hashes, task, method, model, args.seed, estimator)
+             for model in models.values() for estimator in chosen.values() for method in methods]
+    store = ResultStore(args.out / "results.json")
+    run_cells(Plan(args.task, methods, cells, args.out, args), store, cells_to_run(store, cells))
+    rows = [store.find(c) for c in cells]
     table = format_table(rows, models, chosen, methods)
     print(table)
     with atomic_write(args.out / "table.md") as tmp:

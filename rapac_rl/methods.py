@@ -12,31 +12,41 @@ corrector placed inside the executor (A2C2), and the checkpoint it came from.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from tensordict.nn import TensorDictModuleBase
-from torchrl.envs import Transform
+if TYPE_CHECKING:  # the command's --help lists the methods without importing torch
+    from tensordict.nn import TensorDictModuleBase
+    from torchrl.envs import Transform
 
 
 @dataclass
 class BuiltMethod:
     """Everything a rollout of one method needs."""
 
-    actor: TensorDictModuleBase
+    actor: "TensorDictModuleBase"
     alignment: str
     checkpoint: str | None = None
-    corrector: Callable[[], Transform] | None = field(default=None)
+    corrector: "Callable[[], Transform] | None" = field(default=None)
     """Builds, for each env, the transform placed inside the executor, before it: A2C2's per-step
     correction and the observation history the actor reads, where it needs them."""
+    sampler: str | None = None
+    """A diffusion base's sampler as ``"<name>:<steps>"`` (e.g. ``"ddim:10"``); None for other policies."""
 
 
 @dataclass(frozen=True)
 class Method:
     name: str
+    """The id the command line and the results use."""
+    label: str
+    """The name tables and plots show."""
     description: str
     build: Callable[["MethodContext"], BuiltMethod]
+    trained: str | None = None
+    """The checkpoint it loads (``CHECKPOINTS/<task>/seed<s>/<trained>/final.pt``); None for scripted methods."""
 
 
 @dataclass(frozen=True)
@@ -47,6 +57,8 @@ class MethodContext:
     execute: int
     checkpoints: Path
     noise_scale: float = 1.0
+    sampler: tuple[str, int] | None = None
+    """Diffusion bases: replaces the checkpoint's sampler, e.g. ``("ddpm", 100)``."""
 
 
 # ---------------------------------------------------------------- Pendulum (scripted)
@@ -63,10 +75,12 @@ def _planner(pending_aware: bool, alignment: str) -> Callable[[MethodContext], B
 PENDULUM_METHODS = {
     m.name: m
     for m in (
-        Method("naive", "scripted planner, pending-blind, request-aligned (Naive async)", _planner(False, "request")),
-        Method("pending-aware", "scripted planner rolled through the pending actions, response-aligned",
-               _planner(True, "response")),
-        Method("response-blind", "scripted planner, pending-blind, response-aligned", _planner(False, "response")),
+        Method("naive", "Naive", "scripted planner, pending-blind, request-aligned (Naive async)",
+               _planner(False, "request")),
+        Method("pending-aware", "Pending-aware", "scripted planner rolled through the pending actions, "
+               "response-aligned", _planner(True, "response")),
+        Method("response-blind", "Response-blind", "scripted planner, pending-blind, response-aligned",
+               _planner(False, "response")),
     )
 }
 PENDULUM_ABLATION = [
@@ -97,15 +111,18 @@ def _learned(trained: str, rtc_mask: str | None = None) -> Callable[[MethodConte
             )
         rtc = RTCConfig(execute=ctx.execute, mask=rtc_mask) if rtc_mask else None
         generator = torch.Generator().manual_seed(ctx.seed)
-        actor = load_actor(path, task=ctx.task, rtc=rtc, generator=generator, noise_scale=ctx.noise_scale)
+        actor = load_actor(path, task=ctx.task, rtc=rtc, generator=generator, noise_scale=ctx.noise_scale,
+                           sampler=ctx.sampler)
         if trained == "a2c2":
             _check_a2c2_noise_scale(actor, ctx.noise_scale)
-        return BuiltMethod(ChunkActor(actor), actor.alignment, str(path), _env_side(actor))
+        schedule = getattr(actor.policy, "schedule", None)
+        sampler = f"{schedule.sampler}:{schedule.inference_steps}" if schedule is not None else None
+        return BuiltMethod(ChunkActor(actor), actor.alignment, str(path), _env_side(actor), sampler)
 
     return build
 
 
-def _check_a2c2_noise_scale(actor: TensorDictModuleBase, noise_scale: float) -> None:
+def _check_a2c2_noise_scale(actor: "TensorDictModuleBase", noise_scale: float) -> None:
     """Warns where an A2C2 head learned to correct base chunks sampled at another noise scale."""
     import sys
 
@@ -115,35 +132,48 @@ def _check_a2c2_noise_scale(actor: TensorDictModuleBase, noise_scale: float) -> 
               f"now evaluated at {noise_scale}", file=sys.stderr)
 
 
-def _env_side(actor: TensorDictModuleBase) -> Callable[[], Transform] | None:
+def _env_side(actor: "TensorDictModuleBase") -> "Callable[[], Transform] | None":
     """What the actor needs before the executor: its observation history and A2C2's correction."""
+    correction = getattr(actor, "correction", None)
     frames = actor.policy.obs_horizon
     if frames == 1:
-        return getattr(actor, "correction", None)
+        return correction
+    return functools.partial(_history_and_correction, frames, actor.observation_key, correction)
 
-    def build() -> Transform:
-        from torchrl.envs import Compose
 
-        from rapac_rl.transforms import ObservationHistory
+def _history_and_correction(frames: int, history_key: str, correction: Callable[[], Transform] | None) -> Transform:
+    """An :class:`~rapac_rl.transforms.ObservationHistory` of ``frames``, then the correction if any
+    (a module-level function, so that collector workers can unpickle it)."""
+    from torchrl.envs import Compose
 
-        history = ObservationHistory(frames, out_key=actor.observation_key)
-        return Compose(history, actor.correction()) if hasattr(actor, "correction") else history
+    from rapac_rl.transforms import ObservationHistory
 
-    return build
+    history = ObservationHistory(frames, out_key=history_key)
+    return Compose(history, correction()) if correction is not None else history
+
+
+def _learned_method(name: str, label: str, description: str, trained: str, rtc_mask: str | None = None) -> Method:
+    return Method(name, label, description, _learned(trained, rtc_mask), trained)
 
 
 LEARNED_METHODS = {
     m.name: m
     for m in (
-        Method("naive", "frozen base policy, request-aligned (Naive async)", _learned("base")),
-        Method("rtc", "RTC guidance on the frozen base (soft prefix weights), request-aligned", _learned("base", "soft")),
-        Method("rtc-hard", "RTC guidance with a hard prefix mask, request-aligned", _learned("base", "hard")),
-        Method("a2c2", "frozen base + A2C2 per-step residual correction, request-aligned", _learned("a2c2")),
-        Method("rapac", "RAPAC-DP: pending encoder + LoRA, response-aligned", _learned("rapac")),
-        Method("rapac-lora", "ablation: LoRA on request-aligned targets, no pending input", _learned("rapac-lora")),
-        Method("rapac-target", "ablation: LoRA on response-aligned targets, no pending input", _learned("rapac-target")),
+        _learned_method("naive", "Naive", "frozen base policy, request-aligned (Naive async)", "base"),
+        _learned_method("rtc", "RTC", "RTC guidance on the frozen base (soft prefix weights), request-aligned",
+                        "base", "soft"),
+        _learned_method("rtc-hard", "RTC (hard mask)", "RTC guidance with a hard prefix mask, request-aligned",
+                        "base", "hard"),
+        _learned_method("a2c2", "A2C2", "frozen base + A2C2 per-step residual correction, request-aligned", "a2c2"),
+        _learned_method("rapac", "RAPAC-DP", "RAPAC-DP: pending encoder + LoRA, response-aligned", "rapac"),
+        _learned_method("rapac-lora", "+ LoRA", "ablation: LoRA on request-aligned targets, no pending input",
+                        "rapac-lora"),
+        _learned_method("rapac-target", "+ response-aligned target",
+                        "ablation: LoRA on response-aligned targets, no pending input", "rapac-target"),
     )
 }
+"""In the paper's order: Naive, RTC, A2C2, RAPAC-DP, then the variants of Table I."""
+
 LEARNED_ABLATION = [
     ("Naive", "naive"),
     ("+ LoRA", "rapac-lora"),

@@ -14,12 +14,16 @@ rapac_rl must exist on every node, e.g. on a shared file system).
 
 from __future__ import annotations
 
+import argparse
 import os
 from collections.abc import Callable, Sequence
 
-from rapac_rl.eval_cell import EvalCell, run_cell
+from rapac_rl.eval import cell_label, run_cell
 
 INSTALL_HINT = "pip install 'rapac-rl[ray]' (or pip install ray)"
+
+Runner = Callable[[dict, argparse.Namespace, bool], dict]
+"""Runs one cell in a worker: ``runner(cell, args, progress) -> record`` (:func:`rapac_rl.eval.run_cell`)."""
 
 
 def import_ray():
@@ -31,34 +35,40 @@ def import_ray():
     return ray
 
 
-def _run_in(cwd: str, runner: Callable[[EvalCell, bool], dict], cell: EvalCell) -> dict:
+def _run_in(cwd: str, runner: Runner, cell: dict, args: argparse.Namespace) -> dict:
+    import torch
+
     os.chdir(cwd)
-    return runner(cell, False)
+    torch.set_num_threads(args.threads)
+    return runner(cell, args, False)
 
 
 def run_cells_on_ray(
-    cells: Sequence[EvalCell],
+    cells: Sequence[dict],
     on_record: Callable[[dict], None],
+    args: argparse.Namespace,
     *,
     address: str | None = None,
-    runner: Callable[[EvalCell, bool], dict] = run_cell,
+    runner: Runner = run_cell,
     max_retries: int = 3,
     progress: bool = True,
 ) -> None:
     """Runs ``cells`` as Ray tasks and passes each record to ``on_record`` as it finishes.
 
     Args:
-        cells: the cells to run.
+        cells: the cells to run (:func:`rapac_rl.eval.make_cell`).
         on_record: called in this process with each record, in the order they finish.
+        args: what the runner needs beside the cell: ``checkpoints`` and ``threads`` (torch
+            threads per worker).
 
     Keyword Args:
         address: the Ray cluster to join (``"auto"``: the local ``ray start`` cluster);
             None starts a local Ray for the sweep, unless this process already runs one.
-        runner: runs one cell in a worker: ``runner(cell, progress) -> record``.
+        runner: runs one cell in a worker.
         max_retries: how many times a cell whose worker died is run again.
         progress: show a progress bar over the cells.
     """
-    from tqdm.auto import tqdm
+    from rapac_rl.progress import progress_bar
 
     ray = import_ray()
     started = not ray.is_initialized()
@@ -66,19 +76,21 @@ def run_cells_on_ray(
         ray.init(address=address, include_dashboard=False, log_to_driver=False)
     try:
         task = ray.remote(max_retries=max_retries, retry_exceptions=False)(_run_in)
-        pending = {task.options(num_cpus=cell.workers).remote(os.getcwd(), runner, cell): cell for cell in cells}
-        with tqdm(total=len(pending), desc="cells (ray)", disable=not progress) as bar:
-            while pending:
-                (done,), _ = ray.wait(list(pending), num_returns=1)
-                cell = pending.pop(done)
-                try:
-                    record = ray.get(done)
-                except ray.exceptions.RayError as error:
-                    for ref in pending:
-                        ray.cancel(ref)
-                    raise RuntimeError(f"cell {cell.label} failed on Ray: {error}") from error
-                on_record(record)
-                bar.update()
+        pending = {task.options(num_cpus=cell["workers"]).remote(os.getcwd(), runner, cell, args): cell
+                   for cell in cells}
+        bar = progress_bar(len(pending), "cells (ray)", disable=not progress)
+        while pending:
+            (done,), _ = ray.wait(list(pending), num_returns=1)
+            cell = pending.pop(done)
+            try:
+                record = ray.get(done)
+            except ray.exceptions.RayError as error:
+                for ref in pending:
+                    ray.cancel(ref)
+                raise RuntimeError(f"cell {cell_label(cell)} failed on Ray: {error}") from error
+            on_record(record)
+            bar.update(1)
+        bar.close()
     finally:
         if started:
             ray.shutdown()

@@ -49,7 +49,11 @@ MODULES = [
     "rapac_rl.policies.pending_tokens",
     "rapac_rl.policies.ema",
     "rapac_rl.transforms.observation_history",
+    "rapac_rl.transforms.episode_budget",
     "rapac_rl.atomic_files",
+    "rapac_rl.results",
+    "rapac_rl.progress",
+    "rapac_rl.arguments",
 ]
 
 

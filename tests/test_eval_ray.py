@@ -14,8 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from rapac_rl.eval import main
-from rapac_rl.eval_cell import EvalCell, run_cell
+from rapac_rl.eval import build_parser, main, plan, run_cell
 
 ray = pytest.importorskip("ray")
 pytestmark = pytest.mark.slow  # about 40 s: a local Ray starts and runs Kinetix cells
@@ -30,15 +29,17 @@ def local_ray():
     ray.shutdown()
 
 
-# Kinetix cells from the shipped checkpoints: a seeded Kinetix cell gives the same numbers
-# wherever it runs (gym/Pendulum-v1's first episodes are not seeded by collect_episodes)
+# Kinetix cells from the shipped checkpoints: a seeded cell gives the same numbers wherever it runs
 def sweep(out, *extra):
     return main(["--task", "kinetix/cartpole_thrust", "--delays", "1,3", "--seeds", "0", "--episodes", "6",
                  "--num-envs", "3", "--methods", "naive,rapac", "--out", str(out), *extra])
 
 
-def small_cell():
-    return EvalCell("kinetix/cartpole_thrust", "naive", 2, 0, 0.0, 8, 4, 4, 0.1, Path("pretrained"), num_envs=2)
+def small_cell(out: Path) -> tuple[dict, object]:
+    """A cell of 4 episodes (naive, d = 2) and the checked arguments it runs with."""
+    work = plan(build_parser().parse_args(["--methods", "naive", "--delays", "2", "--episodes", "4",
+                                           "--num-envs", "2", "--out", str(out)]))
+    return work.cells[0], work.args
 
 
 def without_seconds(path: Path) -> dict:
@@ -57,34 +58,34 @@ def test_ray_sweep_gives_the_in_process_cells_and_numbers(tmp_path, local_ray):
     assert (tmp_path / "ray" / "results.json").read_text() == before
 
 
-def killed_once(marker: str, cell: EvalCell, progress: bool) -> dict:
+def killed_once(marker: str, cell: dict, args, progress: bool) -> dict:
     """The first time (leaving ``marker``) its worker process is killed half a second into the
     cell, while it loads the policy or runs episodes; afterwards it runs the cell."""
     if not os.path.exists(marker):
         Path(marker).write_text(str(os.getpid()))
         threading.Timer(0.5, os.kill, (os.getpid(), signal.SIGKILL)).start()
-        run_cell(cell, progress)
+        run_cell(cell, args, progress)
         time.sleep(60)  # a cell faster than the timer still dies before it returns
-    return run_cell(cell, progress)
+    return run_cell(cell, args, progress)
 
 
 def test_killed_worker_cell_is_retried_not_lost(tmp_path, local_ray):
     from rapac_rl.ray_backend import run_cells_on_ray
 
-    cell = small_cell()
+    cell, args = small_cell(tmp_path)
     marker = tmp_path / "killed"
     records = []
-    run_cells_on_ray([cell], records.append, runner=functools.partial(killed_once, str(marker)), progress=False)
+    run_cells_on_ray([cell], records.append, args, runner=functools.partial(killed_once, str(marker)), progress=False)
     assert marker.exists(), "the first attempt's worker was killed"
     assert len(records) == 1
-    expected = run_cell(cell, progress=False)
+    expected = run_cell(cell, args, progress=False)
     assert {k: v for k, v in records[0].items() if k != "seconds"} == {k: v for k, v in expected.items() if k != "seconds"}
 
 
 def test_killed_worker_without_retries_fails_clearly(tmp_path, local_ray):
     from rapac_rl.ray_backend import run_cells_on_ray
 
-    cell = small_cell()
+    cell, args = small_cell(tmp_path)
     with pytest.raises(RuntimeError, match="cell kinetix/cartpole_thrust naive d=2 seed=0 failed on Ray"):
-        run_cells_on_ray([cell], [].append, runner=functools.partial(killed_once, str(tmp_path / "killed")),
+        run_cells_on_ray([cell], [].append, args, runner=functools.partial(killed_once, str(tmp_path / "killed")),
                          max_retries=0, progress=False)

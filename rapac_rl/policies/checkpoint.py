@@ -107,7 +107,12 @@ def write_checkpoint_data(data: dict, path: str | Path) -> Path:
 def read_checkpoint(path: str | Path, *, kind: str | None = None, task: str | None = None) -> dict:
     """Loads a checkpoint (``weights_only``) and checks its format, and its kind and task when given."""
     path = Path(path)
-    data = torch.load(path, map_location="cpu", weights_only=True)
+    try:
+        data = torch.load(path, map_location="cpu", weights_only=True)
+    except FileNotFoundError:
+        raise
+    except Exception as error:  # torch's message for some of these advises unsafe loading: never pass it on
+        raise CheckpointError(f"{path} is not a valid checkpoint ({_unreadable(path, error)})") from None
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         raise CheckpointError(f"{path} is not a rapac_rl checkpoint (expected format {FORMAT!r})")
     if kind is not None and data["kind"] != kind:
@@ -119,6 +124,40 @@ def read_checkpoint(path: str | Path, *, kind: str | None = None, task: str | No
     return data
 
 
+def _unreadable(path: Path, error: Exception) -> str:
+    """Why ``torch.load`` could not read ``path``, in words that suggest no unsafe retry."""
+    if path.is_dir():
+        return "it is a folder"
+    if path.stat().st_size == 0:
+        return "the file is empty"
+    with open(path, "rb") as f:
+        if f.read(4) == b"PK\x03\x04":  # torch.save's zip container, unreadable past its start
+            return "the file is truncated or damaged"
+    return "the file is not a torch.save file of plain tensors"
+
+
+def file_hash(path: str | Path) -> str:
+    """SHA-256 of a file's bytes: what a results cell records of every checkpoint it loaded."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def loaded_files(path: str | Path, *, task: str | None = None) -> list[Path]:
+    """Checks that the checkpoint at ``path`` loads (and is for ``task``) without building its actor;
+    returns every file loading it reads: the file, and for an adapter its base.
+
+    Raises FileNotFoundError or :class:`CheckpointError` with a one-line message naming the file.
+    """
+    data = read_checkpoint(path, task=task)
+    if data["kind"] == "base":
+        return [Path(path)]
+    base, _ = resolve_base(path, data)
+    return [Path(path), base]
+
+
 def _family(spec: dict) -> tuple[type, type]:
     family = spec.get("family", "flow")
     if family not in FAMILIES:
@@ -126,9 +165,14 @@ def _family(spec: dict) -> tuple[type, type]:
     return FAMILIES[family]
 
 
-def _policy(data: dict) -> ChunkGenerator:
+def _policy(data: dict, sampler: tuple[str, int] | None = None) -> ChunkGenerator:
     policy = _family(data["spec"])[0].from_spec(data["spec"])
     policy.load_state_dict(data["state"])
+    if sampler is not None:
+        if not hasattr(policy, "use_sampler"):
+            raise CheckpointError(f"sampler={sampler} applies to diffusion bases; this base is a "
+                                  f"{data['spec'].get('family', 'flow')!r} policy")
+        policy.use_sampler(*sampler)
     return policy.eval().requires_grad_(False)
 
 
@@ -174,6 +218,7 @@ def load_actor(
     noise_key=None,
     generator: torch.Generator | None = None,
     noise_scale: float = 1.0,
+    sampler: tuple[str, int] | None = None,
 ) -> GeneratorActor:
     """Rebuilds the actor a checkpoint was trained as, in eval mode.
 
@@ -196,6 +241,9 @@ def load_actor(
             be the same base: same hash).
         rtc: an :class:`~rapac_rl.baselines.RTCConfig` (base checkpoints only).
         noise_key, generator, noise_scale: as :class:`~rapac_rl.policies.GeneratorActor`.
+        sampler: diffusion bases: ``(name, steps)`` replaces the sampler the checkpoint was
+            saved with (:meth:`~rapac_rl.policies.DiffusionPolicy.use_sampler`), e.g.
+            ``("ddpm", 100)``, the paper's.
     """
     data = read_checkpoint(path, task=task)
     kind, keys = data["kind"], {"noise_key": noise_key, "generator": generator, "noise_scale": noise_scale}
@@ -203,14 +251,14 @@ def load_actor(
         raise CheckpointError(f"RTC guides a base policy; {path} is a {kind!r} checkpoint")
     if kind == "base":
         if rtc is None:
-            actor = _family(data["spec"])[1](_policy(data), **keys)
+            actor = _family(data["spec"])[1](_policy(data, sampler), **keys)
         else:
             from rapac_rl.baselines.rtc import RTCActor
 
-            actor = RTCActor(_policy(data), rtc, **keys)
+            actor = RTCActor(_policy(data, sampler), rtc, **keys)
     else:
         _, base_data = resolve_base(path, data, base)
-        policy = _policy(base_data)
+        policy = _policy(base_data, sampler)
         if kind == "rapac":
             from rapac_rl.policies.rapac import RAPACActor, RAPACConfig
 

@@ -21,9 +21,13 @@ import time
 from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from rapac_rl.arguments import ArgumentParser, int_list, positive_int
 from rapac_rl.methods import LEARNED_METHODS, PENDULUM_METHODS
+
+if TYPE_CHECKING:
+    from rapac_rl.transforms import DelayEstimator, DelayModel
 
 DEFAULT_TASK = "kinetix/cartpole_thrust"
 DEFAULT_CHECKPOINTS = Path("pretrained")
@@ -67,9 +71,12 @@ def parse_sampler(text: str) -> tuple[str, int]:
     return name, int(steps)
 
 
-def delayed_env(task: str, num_envs: int, action_noise: float, horizon: int, execute: int, delay: int,
-                alignment: str, corrector=None, **env_kwargs):
+def delayed_env(task: str, num_envs: int, action_noise: float, horizon: int, execute: int, delay: int | DelayModel,
+                alignment: str, corrector=None, estimator: DelayEstimator | None = None, **env_kwargs):
     """``task``'s env with ``num_envs`` copies, the method's env-side transforms and the executor.
+
+    ``delay`` is a fixed delay in control steps or a delay model (the true delay of every
+    request); with an ``estimator`` the policy is told its estimate instead.
 
     A module-level function, so that ``functools.partial`` of it reaches collector workers
     (``--workers``). RoboMimic's copies are stepped one after the other in this process
@@ -83,7 +90,7 @@ def delayed_env(task: str, num_envs: int, action_noise: float, horizon: int, exe
 
     in_process = {"parallel": False} if task.startswith("robomimic/") and num_envs > 1 else {}
     env = make_env(task, num_envs=num_envs, action_noise=action_noise, **(in_process | env_kwargs))
-    executor = DelayedActionChunk(horizon, execute, delay, alignment=alignment)
+    executor = DelayedActionChunk(horizon, execute, delay, alignment=alignment, estimator=estimator)
     return env.append_transform(Compose(corrector(), executor) if corrector else executor)
 
 
@@ -138,7 +145,24 @@ def build_parser() -> argparse.ArgumentParser:
                         help="run every cell again, replacing the stored records of the same cells")
     parser.add_argument("--ablation", action="store_true",
                         help="run the cumulative variants of the paper's Table I instead of --methods and print that table")
+    add_backend_arguments(parser)
     return parser
+
+
+def add_backend_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--backend`` and ``--address``: where the cells run (:func:`run_cells`)."""
+    parser.add_argument("--backend", choices=("local", "ray"), default="local",
+                        help="local: the cells one after the other in this process; ray: every cell a Ray task "
+                        "(pip install 'rapac-rl[ray]'), a killed worker's cell retried (default: %(default)s)")
+    parser.add_argument("--address", default=None,
+                        help="with --backend ray: the Ray cluster to join ('auto': the one started with ray start; "
+                        "default: a local Ray on this machine's cores). Its workers need rapac_rl and --checkpoints")
+
+
+def check_backend(args: argparse.Namespace) -> None:
+    """``--address`` only with ``--backend ray`` (checked before the heavy imports)."""
+    if args.address is not None and args.backend != "ray":
+        raise fail(f"--address {args.address} needs --backend ray")
 
 
 @dataclass
@@ -250,32 +274,51 @@ def checkpoint_hashes(args: argparse.Namespace, methods: list[str]) -> dict[tupl
 
 def plan(args: argparse.Namespace) -> Plan:
     """Checks everything the command needs before the first rollout and lists its cells."""
-    from rapac_rl.methods import MethodContext, checkpoint_path, default_action_noise, default_noise_scale, methods_for
-    from rapac_rl.results import PROTOCOL
-
     resolve_chunking(args)
     resolve_noise(args)
     methods = resolve_methods(args)
     out = output_folder(args)
     hashes = checkpoint_hashes(args, methods)
-    cells = []
-    for task in args.task:
-        noise = default_action_noise(task) if args.action_noise is None else args.action_noise
-        scale = default_noise_scale(task) if args.noise_scale is None else args.noise_scale
-        for seed in args.seeds:
-            for name in methods:
-                trained = methods_for(task)[name].trained
-                ctx = MethodContext(task, seed, args.horizon, args.execute, args.checkpoints)
-                for delay in args.delays:
-                    cells.append({
-                        "task": task, "method": name, "delay": delay, "seed": seed, "episodes": args.episodes,
-                        "horizon": args.horizon, "execute": args.execute, "action_noise": noise,
-                        "noise_scale": scale, "num_envs": args.num_envs, "workers": args.workers,
-                        "protocol": PROTOCOL, "checkpoints": hashes.get((task, seed, trained), {}),
-                        "sampler": ":".join(map(str, args.sampler)) if args.sampler else None,
-                        "checkpoint": str(checkpoint_path(ctx, trained)) if trained else None,
-                    })
+    cells = [make_cell(args, hashes, task, name, delay, seed)
+             for task in args.task for seed in args.seeds for name in methods for delay in args.delays]
     return Plan(args.task, methods, cells, out, args)
+
+
+def make_cell(args: argparse.Namespace, hashes: dict[tuple, dict[str, str]], task: str, method: str,
+              delay: int | DelayModel, seed: int, estimator: DelayEstimator | None = None) -> dict:
+    """One cell's identity (:data:`rapac_rl.results.IDENTITY`) from the checked ``args`` and
+    :func:`checkpoint_hashes`, and the checkpoint file it loads.
+
+    A delay model or an estimator is stored by its ``repr``; the objects themselves travel
+    with the cell under ``"executor"``, which :func:`run_cell` uses and leaves out of the record.
+    """
+    from rapac_rl.methods import MethodContext, checkpoint_path, default_action_noise, default_noise_scale, methods_for
+    from rapac_rl.results import PROTOCOL
+
+    trained = methods_for(task)[method].trained
+    ctx = MethodContext(task, seed, args.horizon, args.execute, args.checkpoints)
+    cell = {
+        "task": task, "method": method, "delay": delay if isinstance(delay, int) else repr(delay), "seed": seed,
+        "episodes": args.episodes, "horizon": args.horizon, "execute": args.execute,
+        "action_noise": default_action_noise(task) if args.action_noise is None else args.action_noise,
+        "noise_scale": default_noise_scale(task) if args.noise_scale is None else args.noise_scale,
+        "num_envs": args.num_envs, "workers": args.workers, "protocol": PROTOCOL,
+        "checkpoints": hashes.get((task, seed, trained), {}),
+        "sampler": ":".join(map(str, args.sampler)) if args.sampler else None,
+        "estimator": None if estimator is None else repr(estimator),
+        "checkpoint": str(checkpoint_path(ctx, trained)) if trained else None,
+    }
+    if not isinstance(delay, int) or estimator is not None:
+        cell["executor"] = {"delay": delay, "estimator": estimator}
+    return cell
+
+
+def cells_to_run(store, cells: list[dict], overwrite: bool = False) -> list[dict]:
+    """The cells of ``cells`` that ``store`` has no record of (all with ``overwrite``), said with :func:`describe_store`."""
+    found = [] if overwrite else [store.find(c) for c in cells]
+    todo = list(cells) if overwrite else [c for c, r in zip(cells, found) if r is None]
+    describe_store(store, cells, [r for r in found if r is not None], todo)
+    return todo
 
 
 def describe_store(store, cells: list[dict], reused: list[dict], todo: list[dict]) -> None:
@@ -296,41 +339,64 @@ def describe_store(store, cells: list[dict], reused: list[dict], todo: list[dict
               "and these cells run anew beside them (another --out keeps them apart)")
 
 
-def run_cell(cell: dict, args: argparse.Namespace) -> dict:
-    """Runs one cell's episodes; returns its record."""
-    from rapac_rl.methods import MethodContext, methods_for
-    from rapac_rl.rollouts import collect_episodes, success_rate
+def cell_label(cell: dict) -> str:
+    """``"<task> <method> d=<delay>[ estimate=<estimator>] seed=<seed>"``."""
+    estimate = f" estimate={cell['estimator']}" if cell.get("estimator") else ""
+    return f"{cell['task']} {cell['method']} d={cell['delay']}{estimate} seed={cell['seed']}"
 
-    task, delay, seed = cell["task"], cell["delay"], cell["seed"]
+
+def run_cell(cell: dict, args: argparse.Namespace, progress: bool = True) -> dict:
+    """Runs one cell's episodes (of :func:`make_cell`) with the policies under ``args.checkpoints``; returns its record.
+
+    With an estimator the record also holds the estimation error
+    (:func:`rapac_rl.rollouts.estimation_error`).
+    """
+    from rapac_rl.methods import MethodContext, methods_for
+    from rapac_rl.rollouts import collect_episodes, estimation_error, success_rate
+
+    task, seed = cell["task"], cell["seed"]
+    executor = cell.get("executor", {})
+    delay, estimator = executor.get("delay", cell["delay"]), executor.get("estimator")
     method = methods_for(task)[cell["method"]]
     sampler = parse_sampler(cell["sampler"]) if cell["sampler"] else None
-    built = method.build(MethodContext(task, seed, args.horizon, args.execute, args.checkpoints, cell["noise_scale"],
-                                       sampler))
-    create_env = functools.partial(delayed_env, task, args.num_envs, cell["action_noise"], args.horizon, args.execute,
-                                   delay, built.alignment, built.corrector)
+    built = method.build(MethodContext(task, seed, cell["horizon"], cell["execute"], args.checkpoints,
+                                       cell["noise_scale"], sampler))
+    create_env = functools.partial(delayed_env, task, cell["num_envs"], cell["action_noise"], cell["horizon"],
+                                   cell["execute"], delay, built.alignment, built.corrector, estimator)
     start = time.time()
-    records = collect_episodes(create_env, built.actor, args.episodes, num_workers=args.workers, seed=seed,
-                               description=f"{task} {method.name} d={delay} seed={seed}")
+    records = collect_episodes(create_env, built.actor, cell["episodes"], num_workers=cell["workers"], seed=seed,
+                               progress=progress, description=cell_label(cell))
     rate, se = success_rate(records)
-    return cell | {
+    return {k: v for k, v in cell.items() if k != "executor"} | {
         "success_rate": rate, "success_se": se,
         "mean_return": sum(r.episode_return for r in records) / len(records),
         "starved_steps": sum(r.starved_steps for r in records),
-        "description": method.description, "seconds": round(time.time() - start, 2),
+        "description": method.description,
         **({"sampler_used": built.sampler} if built.sampler else {}),
+        **(estimation_error(records) if estimator is not None else {}),
+        "seconds": round(time.time() - start, 2),
     }
 
 
 def run_cells(work: Plan, store, todo: list[dict]) -> None:
-    """Runs and stores the cells of ``todo`` one after the other (``work.finished`` counts them)."""
+    """Runs and stores the cells of ``todo`` (``work.finished`` counts them): one after the other
+    in this process, or with ``--backend ray`` as Ray tasks (:mod:`rapac_rl.ray_backend`)."""
     from rapac_rl.progress import progress_bar
+
+    def stored(record: dict) -> None:
+        store.add(record)
+        work.finished += 1
 
     if not todo:
         return
+    if work.args.backend == "ray":
+        from rapac_rl.ray_backend import run_cells_on_ray
+
+        run_cells_on_ray(todo, stored, work.args, address=work.args.address)
+        return
     bar = progress_bar(len(todo), "cells")
     for cell in todo:
-        store.add(run_cell(cell, work.args))
-        work.finished += 1
+        stored(run_cell(cell, work.args))
         bar.update(1)
     bar.close()
 
@@ -373,6 +439,7 @@ def plot_title(records: list[dict]) -> str:
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     args = build_parser().parse_args(argv)
+    check_backend(args)
     import torch
 
     from rapac_rl.results import ResultStore
@@ -384,9 +451,7 @@ def main(argv: list[str] | None = None) -> int:
         print("\ninterrupted before the first cell ran: nothing new is saved", file=sys.stderr)
         return 130
     store = ResultStore(work.out / "results.json")
-    found = [] if args.overwrite else [store.find(c) for c in work.cells]
-    todo = list(work.cells) if args.overwrite else [c for c, r in zip(work.cells, found) if r is None]
-    describe_store(store, work.cells, [r for r in found if r is not None], todo)
+    todo = cells_to_run(store, work.cells, args.overwrite)
     try:
         run_cells(work, store, todo)
     except KeyboardInterrupt:

@@ -37,11 +37,13 @@ SAME_AS_CURRENT = {1: ("kinetix/",)}
 """Per older protocol, the task prefixes on which it gives the current protocol's numbers."""
 
 IDENTITY = ("task", "method", "delay", "seed", "episodes", "horizon", "execute", "action_noise",
-            "noise_scale", "num_envs", "workers", "protocol", "checkpoints", "sampler")
-"""Everything that determines a cell's numbers; ``checkpoints`` maps every file loaded to its SHA-256,
-``sampler`` is ``--sampler`` (None: each diffusion checkpoint's own)."""
+            "noise_scale", "num_envs", "workers", "protocol", "checkpoints", "sampler", "estimator")
+"""Everything that determines a cell's numbers; ``delay`` is a fixed delay or a delay model's ``repr``,
+``checkpoints`` maps every file loaded to its SHA-256, ``sampler`` is ``--sampler`` (None: each
+diffusion checkpoint's own), ``estimator`` the ``repr`` of the delay estimator whose estimates the
+policy is told (None: the true delay, python -m rapac_rl.estimation_eval)."""
 
-LEGACY = {"protocol": 1, "noise_scale": 1.0, "num_envs": 25, "workers": 1, "sampler": None}
+LEGACY = {"protocol": 1, "noise_scale": 1.0, "num_envs": 25, "workers": 1, "sampler": None, "estimator": None}
 """What records written before an entry existed had for it: the defaults of their time."""
 
 

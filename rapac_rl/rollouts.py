@@ -32,7 +32,10 @@ class EpisodeRecord:
     length: int
     starved_steps: int
     delays: list[int] = field(default_factory=list)
-    """The delay of every request of the episode, in order (the first is 0)."""
+    """The delay of every request of the episode, in order (the first is 0), as told to the policy."""
+    true_delays: list[int] | None = None
+    """Where the executor estimates delays: the delay every request really took (``delays``
+    then holds the estimates)."""
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -48,10 +51,11 @@ class EpisodeReducer:
     """
 
     def __init__(self, per_slot: int, success_key=("next", "success"), request_key="request",
-                 delay_key=("pending", "delay"), starved_key=("next", "executor", "starved_steps")):
+                 delay_key=("pending", "delay"), starved_key=("next", "executor", "starved_steps"),
+                 true_delay_key=("executor", "delay")):
         self.per_slot = per_slot
         self.success_key, self.request_key = success_key, request_key
-        self.delay_key, self.starved_key = delay_key, starved_key
+        self.delay_key, self.starved_key, self.true_delay_key = delay_key, starved_key, true_delay_key
         self.records: list[EpisodeRecord] = []
         self._open: dict[int, dict] = {}
         self._finished: dict[int, int] = {}
@@ -69,6 +73,8 @@ class EpisodeReducer:
         starved = batch[self.starved_key].reshape(batch.shape).cpu()
         has_success = self.success_key in batch.keys(True)
         success = batch[self.success_key].reshape(batch.shape).cpu() if has_success else None
+        has_true = self.true_delay_key in batch.keys(True)
+        true_delay = batch[self.true_delay_key].reshape(batch.shape).cpu() if has_true else None
         kept = 0
         for row in range(batch.shape[0]):
             self._finished.setdefault(row, 0)
@@ -76,10 +82,13 @@ class EpisodeReducer:
             ends = done[row].nonzero().flatten().tolist()
             for end in [*ends, None]:
                 stop = batch.shape[1] if end is None else end + 1
-                acc = self._open.setdefault(row, {"return": 0.0, "length": 0, "delays": []})
+                acc = self._open.setdefault(row, {"return": 0.0, "length": 0, "delays": [], "true_delays": []})
                 acc["return"] += float(reward[row, start:stop].sum())
                 acc["length"] += stop - start
-                acc["delays"] += delay[row, start:stop][request[row, start:stop]].tolist()
+                requested = request[row, start:stop]
+                acc["delays"] += delay[row, start:stop][requested].tolist()
+                if has_true:
+                    acc["true_delays"] += true_delay[row, start:stop][requested].tolist()
                 if end is not None:
                     del self._open[row]
                     if self._finished[row] < self.per_slot:
@@ -92,6 +101,7 @@ class EpisodeReducer:
                                 length=acc["length"],
                                 starved_steps=int(starved[row, end]),
                                 delays=acc["delays"],
+                                true_delays=acc["true_delays"] if has_true else None,
                             )
                         )
                         kept += 1
@@ -232,3 +242,19 @@ def success_rate(records: list[EpisodeRecord]) -> tuple[float, float]:
         raise ValueError("these episodes have no success entry: the env writes no ('next', 'success')")
     rate = sum(bool(r.success) for r in records) / len(records)
     return rate, standard_error(rate, len(records))
+
+
+def estimation_error(records: list[EpisodeRecord]) -> dict:
+    """Estimate minus true delay over the requests of ``records`` (told delays in ``delays``,
+    ``true_delays`` set) but each episode's first: mean, mean absolute, and the fractions of
+    late (estimate below the true delay) and early responses."""
+    errors = [e - d for r in records for e, d in zip(r.delays[1:], r.true_delays[1:])]
+    n = max(len(errors), 1)
+    return {
+        "requests": len(errors),
+        "true_delay_mean": sum(d for r in records for d in r.true_delays[1:]) / n,
+        "estimate_error_mean": sum(errors) / n,
+        "estimate_abs_error_mean": sum(abs(e) for e in errors) / n,
+        "late_fraction": sum(e < 0 for e in errors) / n,
+        "early_fraction": sum(e > 0 for e in errors) / n,
+    }

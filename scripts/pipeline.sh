@@ -18,7 +18,10 @@ environment (defaults in brackets):
                       when it exists (EPISODES then defaults to its count); one is written
                       after recording where there is none
   WORKERS [1 kinetix, 2 robomimic]  expert (Kinetix) or replay (RoboMimic) processes
-  BASE_STEPS [8000 kinetix, 3000 robomimic]  base optimizer steps      CKPTS [checkpoints]
+  BASE_STEPS [8000 kinetix, 10000 robomimic]  base optimizer steps     CKPTS [checkpoints]
+  BASE_ARGS [none kinetix, "--lr 5e-4 --batch-size 128 --warmup-steps 250" robomimic]  more base
+                      training flags (docs/results/robomimic.md: Diffusion Policy's 1e-4 / 256 is
+                      far from done in a CPU's budget)
   STEPS [6000 kinetix, 1500 robomimic]  RAPAC and A2C2 optimizer steps RESULTS [results/<family>]
   SIZE [cpu]          base size: cpu or paper          EVAL_EPISODES [100 kinetix, 50 robomimic]
   NUM_ENVS [25 kinetix, 5 robomimic]  env copies per evaluation worker
@@ -41,13 +44,15 @@ record=${RECORDS:-demo_records}/$family/$name.npz
 case $family in
     kinetix)
         demos=${DEMOS:-data/demos}/$name delays=0-4 steps=${STEPS:-6000} base_steps=${BASE_STEPS:-8000}
+        base_args=${BASE_ARGS:-}
         demo_args=(--episodes "${EPISODES:-500}" --save-record "$record")
         [[ -f $record ]] && demo_args=(--from-record "$record" ${EPISODES:+--episodes "$EPISODES"})
         python -m rapac_rl.demos "$task" --out "$demos" --workers "${WORKERS:-1}" "${demo_args[@]}"
         eval_episodes=${EVAL_EPISODES:-100} num_envs=${NUM_ENVS:-25} eval_workers=${EVAL_WORKERS:-1}
         pretrained=${PRETRAINED:-} ;;
     robomimic)
-        demos=${DEMOS:-data/robomimic}/$name.hdf5 delays=0-7 steps=${STEPS:-1500} base_steps=${BASE_STEPS:-3000}
+        demos=${DEMOS:-data/robomimic}/$name.hdf5 delays=0-7 steps=${STEPS:-1500} base_steps=${BASE_STEPS:-10000}
+        base_args=${BASE_ARGS---lr 5e-4 --batch-size 128 --warmup-steps 250}
         demo_args=(--episodes "${EPISODES:-200}" --save-record "$record")
         [[ -f $record ]] && demo_args=(--from-record "$record" --workers "${WORKERS:-2}" ${EPISODES:+--episodes "$EPISODES"})
         python -m rapac_rl.envs.robomimic.record --task "$name" --out "$demos" "${demo_args[@]}"
@@ -87,7 +92,8 @@ train() { local seed=$1 trained=$2; shift 2
     fi
 }
 base_of() { echo "$evaluated/$(seed_dir "$1")/base/final.pt"; }
-train_base() { train "$1" base base --size "${SIZE:-cpu}" --steps "$base_steps"; }
+# shellcheck disable=SC2086  # base_args is a list of flags
+train_base() { train "$1" base base --size "${SIZE:-cpu}" --steps "$base_steps" $base_args; }
 train_pathway() {  # SEED:KIND, KIND one of full, a2c2, lora, target
     local seed=${1%%:*} kind=${1#*:}
     case $kind in

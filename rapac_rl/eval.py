@@ -88,6 +88,12 @@ def build_parser() -> argparse.ArgumentParser:
                         "the shipped set)")
     parser.add_argument("--ablation", action="store_true",
                         help="run the cumulative variants of the paper's Table I instead of --methods and print that table")
+    parser.add_argument("--remote", default=None, metavar="ws://HOST:PORT",
+                        help="evaluate the method python -m rapac_rl.serve serves there, in wall-clock time at "
+                        "--control-hz: --delays are then the delays the client expects (conditions on), records add "
+                        "the measured ones and OUT/traces/ the round trips (docs/remote.md)")
+    parser.add_argument("--control-hz", type=float, default=30.0,
+                        help="with --remote: control steps per second (default: %(default)s, Kinetix's rate)")
     return parser
 
 
@@ -146,6 +152,12 @@ def main(argv: list[str] | None = None) -> int:
         names = [m for m in args.methods.split(",") if m]
     else:
         names = default_methods(tasks[0])
+    if args.remote:
+        from rapac_rl.remote import PolicyClient
+
+        with PolicyClient(args.remote) as client:
+            served = client.metadata["method"]
+        names = names if args.methods else [served]
     unknown = [m for m in names if m not in available]
     if unknown:
         raise SystemExit(f"unknown method(s) {unknown} for {tasks[0]}; available: {sorted(available)}")
@@ -168,11 +180,19 @@ def main(argv: list[str] | None = None) -> int:
             executor = DelayedActionChunk(args.horizon, args.execute, delay, alignment=built.alignment)
             return env.append_transform(Compose(built.corrector(), executor) if built.corrector else executor)
 
-        start = time.time()
-        records = collect_episodes(
-            create_env, built.actor, args.episodes,
-            num_workers=args.workers, seed=seed, description=f"{task} {name} d={delay} seed={seed}",
-        )
+        start, extra = time.time(), {}
+        if args.remote:
+            from rapac_rl.remote.evaluation import evaluate_remote
+
+            records, extra = evaluate_remote(
+                args.remote, create_env, args.episodes, method=name, checkpoint=built.checkpoint,
+                control_hz=args.control_hz, seed=seed, trace_path=out / "traces" / f"{task.replace('/', '_')}_{name}_d{delay}_seed{seed}.json",
+                description=f"{task} {name} d={delay} seed={seed} via {args.remote}")
+        else:
+            records = collect_episodes(
+                create_env, built.actor, args.episodes,
+                num_workers=args.workers, seed=seed, description=f"{task} {name} d={delay} seed={seed}",
+            )
         rate, se = success_rate(records)
         store.add(
             {
@@ -183,7 +203,7 @@ def main(argv: list[str] | None = None) -> int:
                 "horizon": args.horizon, "execute": args.execute, "action_noise": noise,
                 "noise_scale": noise_scales[task],
                 "description": method.description, "checkpoint": built.checkpoint,
-                "seconds": round(time.time() - start, 2),
+                "seconds": round(time.time() - start, 2), **extra,
             }
         )
     wanted = [r for r in store.records if r["task"] in tasks and r["method"] in names

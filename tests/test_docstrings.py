@@ -49,6 +49,12 @@ MODULES = [
     "rapac_rl.policies.ema",
     "rapac_rl.transforms.observation_history",
     "rapac_rl.atomic_files",
+    "rapac_rl.remote.protocol",
+    "rapac_rl.remote.server",
+    "rapac_rl.remote.actor",
+    "rapac_rl.remote.control_loop",
+    "rapac_rl.remote.trace",
+    "rapac_rl.remote.proxy",
 ]
 
 

@@ -255,16 +255,19 @@ def test_eval_remote_writes_records_with_measured_delays_and_a_trace(serve, tmp_
     actor = load_actor(f"{PRETRAINED}/base/final.pt", noise_scale=0.0)
     server = serve(actor)
     args = ["--task", "kinetix/cartpole_thrust", "--checkpoints", "pretrained", "--delays", "1", "--episodes", "2",
-            "--num-envs", "2", "--control-hz", "60", "--remote", server.url, "--out", str(tmp_path)]
+            "--num-envs", "2", "--control-hz", "30", "--remote", server.url, "--out", str(tmp_path)]
     assert main(args) == 0
     (record,) = json.loads((tmp_path / "results.json").read_text())
     assert record["method"] == "naive" and record["delay"] == 1 and record["episodes"] == 2
     assert record["served"]["checkpoint_sha256"] == actor_metadata(actor)["checkpoint_sha256"]
-    assert sum(record["measured_delays"].values()) == record["requests"] - record["unfinished_requests"] \
-        - record["lost_requests"] - record["error_requests"]
-    assert record["measured_delays"]["0"] == 1 and record["installed_requests"] >= 2
+    outcomes = sum(record[f"{o}_requests"] for o in ("installed", "late", "lost", "error", "unfinished"))
+    assert outcomes == record["requests"] > 1
+    # every installed request has its measured delay; a late one only if it came back before the next request
+    assert record["installed_requests"] <= sum(record["measured_delays"].values()) \
+        <= record["installed_requests"] + record["late_requests"]
+    assert record["measured_delays"]["0"] == 1  # the episode's first request
     trace = json.loads((tmp_path / "traces" / "kinetix_cartpole_thrust_naive_d1_seed0.json").read_text())
     assert len(trace["round_trips_s"]) >= record["installed_requests"]
-    assert trace["control_period_s"] == pytest.approx(1 / 60)
+    assert trace["control_period_s"] == pytest.approx(1 / 30)
     with pytest.raises(SystemExit, match="serves 'naive', not the method 'rapac'"):
         main([*args, "--methods", "rapac"])

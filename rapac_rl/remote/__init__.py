@@ -1,7 +1,22 @@
-"""Cloud inference: a policy server, its client, and a wall-clock control loop driving an env through it."""
+"""Cloud inference: a policy server, its client, and a wall-clock control loop driving an env through it.
 
-from rapac_rl.remote.actor import RemoteActor
-from rapac_rl.remote.client import PolicyClient, Reply, ServerError
-from rapac_rl.remote.server import PolicyServer, actor_metadata
+The names are imported on first use, so that ``python -m rapac_rl.remote.proxy`` starts
+without loading torch.
+"""
 
-__all__ = ["PolicyClient", "PolicyServer", "RemoteActor", "Reply", "ServerError", "actor_metadata"]
+import importlib
+
+_NAMES = {
+    "PolicyClient": "client", "Reply": "client", "ServerError": "client",
+    "PolicyServer": "server", "actor_metadata": "server",
+    "RemoteActor": "actor",
+    "RemoteControlLoop": "control_loop", "RemoteEpisodeRecord": "control_loop",
+}
+
+__all__ = sorted(_NAMES)
+
+
+def __getattr__(name: str):
+    if name not in _NAMES:
+        raise AttributeError(f"module 'rapac_rl.remote' has no attribute {name!r}")
+    return getattr(importlib.import_module(f"rapac_rl.remote.{_NAMES[name]}"), name)

@@ -27,8 +27,11 @@ the server, if it is down) before the episode's clock starts.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import os
 import time
+from collections.abc import Iterator
 from concurrent.futures import Future
 
 import torch
@@ -116,6 +119,27 @@ def wait_until(deadline: float, spin_s: float = 0.0015) -> None:
         time.sleep(remaining - spin_s if remaining > spin_s else 0)
 
 
+@contextlib.contextmanager
+def realtime_scheduling(priority: int | None) -> Iterator[None]:
+    """Within the block the calling thread runs under ``SCHED_FIFO`` at ``priority`` (None: unchanged).
+
+    What robot controllers do so that a busy machine does not delay the control tick;
+    needs CAP_SYS_NICE (root, or an rtprio limit).
+    """
+    if priority is None:
+        yield
+        return
+    before = os.sched_getscheduler(0), os.sched_getparam(0)
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (PermissionError, OSError) as err:
+        raise PermissionError(f"cannot run the control loop under SCHED_FIFO priority {priority}: {err}") from None
+    try:
+        yield
+    finally:
+        os.sched_setscheduler(0, *before)
+
+
 class RemoteControlLoop:
     """Steps ``env`` at ``control_hz`` in wall-clock time, its chunks requested from a policy server.
 
@@ -134,6 +158,8 @@ class RemoteControlLoop:
     Keyword Args:
         max_steps: stops an episode that has not ended after this many steps.
         first_request_timeout_s: how long the start of an episode waits for its first chunk.
+        realtime_priority: if set, episodes run under ``SCHED_FIFO`` at this priority (1-99; see
+            :func:`realtime_scheduling`), which keeps the tick on time on a loaded machine.
 
     Attributes:
         step_periods_s: the measured period of every control step so far.
@@ -155,7 +181,8 @@ class RemoteControlLoop:
     """
 
     def __init__(self, env: EnvBase, client: PolicyClient, control_hz: float = 30.0, *,
-                 max_steps: int = 100_000, first_request_timeout_s: float = 60.0):
+                 max_steps: int = 100_000, first_request_timeout_s: float = 60.0,
+                 realtime_priority: int | None = None):
         if not control_hz > 0:
             raise ValueError(f"control_hz must be > 0, got {control_hz!r}")
         self.env, self.client, self.period_s = env, client, 1.0 / control_hz
@@ -166,6 +193,7 @@ class RemoteControlLoop:
                 raise ValueError(f"the server's policy has {name}={self.metadata[name]!r} but the executor has "
                                  f"{name}={ours!r}")
         self.max_steps, self.first_request_timeout_s = max_steps, first_request_timeout_s
+        self.realtime_priority = realtime_priority
         self.step_periods_s: list[float] = []
         self.requests: list[RequestRecord] = []
         self.overruns = 0
@@ -205,6 +233,10 @@ class RemoteControlLoop:
     # ------------------------------------------------------------------ the loop
     def run_episode(self) -> list[RemoteEpisodeRecord]:
         """Resets the env and runs every row's episode in wall-clock time; one record per row."""
+        with realtime_scheduling(self.realtime_priority):
+            return self._run_episode()
+
+    def _run_episode(self) -> list[RemoteEpisodeRecord]:
         executor, env = self.executor, self.env
         td = env.reset()
         rows = td.numel()

@@ -12,10 +12,13 @@
    kinetix/cartpole_thrust (one env) at 30 Hz with chunks from that server (expected
    delay 1, request alignment off: RAPAC-DP's response alignment) for ``--steps`` control
    steps; the jitter of a step is ``|period - 1/30 s|`` between consecutive env steps.
-   Target: 99th percentile <= 2 ms. Run with the default scheduler and again with the loop
-   under ``SCHED_FIFO`` (``realtime_priority=10``, where the process may).
+   Target: 99th percentile <= 2 ms. Run as started and again with the loop under
+   ``SCHED_FIFO`` (``realtime_priority=10``, where the process may).
 
 Run: python benchmarks/remote_overhead.py [--requests 300 --steps 900 --batches 1,25]
+On a loaded machine, ``chrt -f 10 python benchmarks/remote_overhead.py`` runs the client, its
+threads and the server it starts under ``SCHED_FIFO``: the cost of the path itself, without
+the waits for a free core.
 """
 
 from __future__ import annotations
@@ -77,6 +80,9 @@ def main() -> int:
         with PolicyClient(f"ws://127.0.0.1:{port}", connect_timeout_s=120) as client:
             metadata = client.metadata
             actor = load_actor(CHECKPOINT, noise_scale=metadata["noise_scale"])
+            policy = {os.SCHED_OTHER: "default", os.SCHED_FIFO: "SCHED_FIFO"}.get(os.sched_getscheduler(0), "other")
+            print(f"load average {' '.join(f'{x:.1f}' for x in os.getloadavg())} on {os.cpu_count()} cores; "
+                  f"this process (and the server it starts) under {policy} scheduling")
             print(f"{metadata['method']} from {CHECKPOINT}, H={metadata['horizon']}, A={metadata['action_dim']}, "
                   f"served on loopback by a separate process, {args.requests} requests per batch size")
             for batch in [int(b) for b in args.batches.split(",")]:
@@ -101,7 +107,7 @@ def main() -> int:
                     DelayedActionChunk(8, 4, delay=1, alignment=metadata["alignment"]))
                 env.set_seed(0)
                 loop = RemoteControlLoop(env, client, control_hz=30, realtime_priority=priority)
-                scheduling = "default scheduling" if priority is None else f"SCHED_FIFO priority {priority}"
+                scheduling = "scheduling as started" if priority is None else f"loop under SCHED_FIFO priority {priority}"
                 try:
                     while len(loop.step_periods_s) < args.steps:
                         loop.run_episode()
@@ -109,6 +115,7 @@ def main() -> int:
                     print(f"30 Hz control loop, {scheduling}: not run ({err})")
                     continue
                 periods = np.asarray(loop.step_periods_s[: args.steps])
+                print(f"load average {' '.join(f'{x:.1f}' for x in os.getloadavg())}")
                 delays = [q.delay for q in loop.requests if q.step > 0]
                 print(f"30 Hz control loop, {scheduling}, {len(periods)} steps, remote {metadata['method']}: "
                       f"mean period {periods.mean() * 1e3:.3f} ms, {loop.overruns} overruns, measured delays "

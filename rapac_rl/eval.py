@@ -155,8 +155,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.remote:
         from rapac_rl.remote import PolicyClient
 
-        with PolicyClient(args.remote) as client:
-            served = client.metadata["method"]
+        try:
+            with PolicyClient(args.remote) as client:
+                served = client.metadata["method"]
+        except (ConnectionError, ValueError) as error:
+            raise SystemExit(f"error: --remote {args.remote}: {error}") from None
         names = names if args.methods else [served]
     unknown = [m for m in names if m not in available]
     if unknown:

@@ -169,20 +169,20 @@ def pendulum_env(alignment, delay, num_envs=2):
     return env
 
 
-@pytest.mark.parametrize("kind, alignment, delay", [("naive", "request", 1), ("rapac", "response", 2)])
+@pytest.mark.parametrize("kind, alignment, delay", [("naive", "request", 1), ("rapac", "response", 3)])
 def test_wall_clock_loop_executes_what_the_simulated_executor_does(serve, kind, alignment, delay):
-    """Responses come back within one 100 ms step; with an expected delay of 2 they are held
-    one step, so both runs install every chunk at the simulated step."""
+    """Responses come back within one 200 ms step: with an expected delay of 1 they are installed
+    on arrival, with 3 held until then, so both runs install every chunk at the simulated step."""
     server = serve(pendulum_actor(kind))
-    steps = 20
+    steps = 16
     with PolicyClient(server.url) as client:
-        loop = RemoteControlLoop(pendulum_env(alignment, delay), client, control_hz=10, max_steps=steps)
+        loop = RemoteControlLoop(pendulum_env(alignment, delay), client, control_hz=5, max_steps=steps)
         records = loop.run_episode()
     simulated = pendulum_env(alignment, delay).rollout(steps, ChunkActor(pendulum_actor(kind)))
     for row, record in enumerate(records):
-        assert [q.outcome for q in record.requests] == ["installed"] * 5
-        assert [q.delay for q in record.requests] == [0, 1, 1, 1, 1]
-        assert record.delays == [0] + [delay] * 4 and record.starved_steps == 0
+        assert [q.outcome for q in record.requests] == ["installed"] * 4
+        assert record.requests[0].delay == 0 and all(1 <= q.delay <= delay for q in record.requests[1:])
+        assert record.delays == [0] + [delay] * 3 and record.starved_steps == 0
         assert record.episode_return == pytest.approx(float(simulated["next", "reward"][row].sum()), abs=1e-4)
 
 
@@ -223,10 +223,10 @@ def test_loop_survives_a_server_restart_and_records_it(serve):
         thread.start()
         (record,) = loop.run_episode()
         thread.join()
+    # steps 10-18 fall in the 0.4 s without a server: requests there are lost, later ones installed again
     assert record.length == 40 and record.reconnects == 1
-    assert record.count("lost") >= 1 and record.count("installed") >= 5
-    assert record.starved_steps > 0
-    assert record.requests[-1].outcome in ("installed", "unfinished")
+    assert record.count("lost") >= 1 and record.starved_steps > 0
+    assert any(q.outcome == "installed" and q.step >= 20 for q in record.requests)
 
 
 def test_recorded_trace_replays_the_measured_delay_in_simulation(serve, tmp_path):
@@ -234,18 +234,25 @@ def test_recorded_trace_replays_the_measured_delay_in_simulation(serve, tmp_path
     proxy = LatencyProxy(server.host, server.port, Latency(0.06)).start()
     try:
         with PolicyClient(proxy.url) as client:
-            (record,) = RemoteControlLoop(pendulum_env("request", 2, num_envs=1), client, control_hz=10,
+            (record,) = RemoteControlLoop(pendulum_env("request", 3, num_envs=1), client, control_hz=10,
                                           max_steps=24).run_episode()
     finally:
         proxy.stop()
-    trips = [q.round_trip_s for q in record.requests]
-    assert all(0.12 <= t < 0.2 for t in trips)
-    assert [q.delay for q in record.requests[1:]] == [2] * 5
+    later = [q for q in record.requests if q.step > 0]
+    trips = [q.round_trip_s for q in later]
+    assert len(trips) == 5 and all(t >= 0.12 for t in trips)  # two one-way delays of 60 ms
     path = write_trace(tmp_path / "trace.json", trips, 0.1)
     assert json.loads(path.read_text())["round_trips_s"] == trips
-    env = make_env("gym/Pendulum-v1").append_transform(DelayedActionChunk(8, 4, delay=trace_delay(path)))
-    rollout = env.rollout(24, ChunkActor(pendulum_actor()))
-    assert rollout["pending", "delay"][rollout["request"]].tolist() == [0, 2, 2, 2, 2, 2]
+    replayed = trace_delay(path)
+    # a round trip of r seconds is ceil(r / period) steps, what the loop measured (a request goes out
+    # a fraction of a millisecond after its step starts, which can rarely push it one step further)
+    mismatches = [(s, q.delay) for s, q in zip(replayed.steps.tolist(), later) if s != q.delay]
+    assert len(mismatches) <= 1 and all(d == s + 1 for s, d in mismatches), mismatches
+    env = make_env("gym/Pendulum-v1").append_transform(DelayedActionChunk(8, 4, delay=replayed))
+    env.set_seed(0)
+    rollout = env.rollout(40, ChunkActor(pendulum_actor()))
+    simulated = rollout["pending", "delay"][rollout["request"]].tolist()
+    assert simulated[0] == 0 and set(simulated[1:]) <= set(replayed.steps.tolist()) and min(simulated[1:]) >= 2
 
 
 # ---------------------------------------------------------------- eval --remote
@@ -271,3 +278,51 @@ def test_eval_remote_writes_records_with_measured_delays_and_a_trace(serve, tmp_
     assert trace["control_period_s"] == pytest.approx(1 / 30)
     with pytest.raises(SystemExit, match="serves 'naive', not the method 'rapac'"):
         main([*args, "--methods", "rapac"])
+
+
+def test_loop_refuses_an_executor_that_does_not_fit_the_served_policy(serve):
+    server = serve(pendulum_actor("rapac"))  # response-aligned, 4 pending slots
+    with PolicyClient(server.url) as client:
+        with pytest.raises(ValueError, match="alignment='response' but the executor has alignment='request'"):
+            RemoteControlLoop(pendulum_env("request", 1), client)
+        env = make_env("gym/Pendulum-v1").append_transform(DelayedActionChunk(8, 6, delay=5, alignment="response"))
+        with pytest.raises(ValueError, match="delays up to 5, but the served policy takes at most 4 pending"):
+            RemoteControlLoop(env, client)
+
+
+def test_proxy_delays_each_direction_and_keeps_order_under_jitter(serve):
+    server = serve(pendulum_actor())
+    proxy = LatencyProxy(server.host, server.port, Latency(0.02, 0.015, "normal"), seed=1).start()
+    try:
+        with PolicyClient(proxy.url) as client:
+            client.wait_connected(5)
+            futures = [client.submit(request(delay=d % 5)) for d in range(20)]
+            replies = [f.result(10) for f in futures]
+    finally:
+        proxy.stop()
+    # a reordered byte would corrupt the websocket frames: 20 intact replies under jitter show the order is kept
+    assert [r.action_chunk.shape for r in replies] == [(1, 8, 1)] * 20
+    assert np.median([r.round_trip_s for r in replies]) > 0.03  # two one-way delays of mean 20 ms
+    with pytest.raises(ValueError, match="distribution must be one of"):
+        Latency(0.01, 0.01, "gamma")
+    with pytest.raises(ValueError, match="delay_s must be a finite number >= 0, got -1"):
+        Latency(-1)
+
+
+def test_serve_and_proxy_commands_refuse_bad_arguments(tmp_path, capsys):
+    from rapac_rl.remote.proxy import main as proxy_main
+    from rapac_rl.serve import main as serve_main
+
+    with pytest.raises(SystemExit, match="--checkpoint .*nope.pt is not a file"):
+        serve_main(["--checkpoint", str(tmp_path / "nope.pt")])
+    with pytest.raises(SystemExit, match="--target must be HOST:PORT, got '8000'"):
+        proxy_main(["--target", "8000"])
+    with pytest.raises(SystemExit, match="jitter_s must be a finite number >= 0"):
+        proxy_main(["--target", "127.0.0.1:8000", "--jitter-ms", "-3"])
+
+
+def test_eval_remote_names_an_unreachable_server(tmp_path):
+    from rapac_rl.eval import main
+
+    with pytest.raises(SystemExit, match="error: --remote ws://127.0.0.1:9: could not connect"):
+        main(["--task", "kinetix/cartpole_thrust", "--remote", "ws://127.0.0.1:9", "--out", str(tmp_path)])

@@ -28,7 +28,8 @@ class Reply:
     compute_s: float
     """The server's own compute time."""
     round_trip_s: float
-    """From just before the request was sent to its response's arrival, on the client's clock."""
+    """From :meth:`PolicyClient.submit` to the response's arrival, on the client's clock (the
+    hand-off to the client's thread included: it is part of the delay a control loop sees)."""
 
 
 class PolicyClient:
@@ -93,7 +94,7 @@ class PolicyClient:
         """Sends ``request`` (its id is replaced by a fresh one); the future gives a :class:`Reply`."""
         future: Future = Future()
         request = dataclasses.replace(request, id=next(self._ids))
-        asyncio.run_coroutine_threadsafe(self._send(request, future), self._loop)
+        asyncio.run_coroutine_threadsafe(self._send(request, future, time.perf_counter()), self._loop)
         return future
 
     def infer(self, request: InferRequest, timeout_s: float | None = 30.0) -> Reply:
@@ -114,12 +115,12 @@ class PolicyClient:
         self.close()
 
     # ------------------------------------------------------------------ background thread
-    async def _send(self, request: InferRequest, future: Future) -> None:
+    async def _send(self, request: InferRequest, future: Future, submitted: float) -> None:
         connection = self._connection
         if connection is None:
             future.set_exception(ConnectionError(f"not connected to {self.url} (last error: {self.last_error!r})"))
             return
-        self._pending[request.id] = (future, time.perf_counter())
+        self._pending[request.id] = (future, submitted)
         try:
             await connection.send(encode(request))
         except (OSError, WebSocketException) as err:

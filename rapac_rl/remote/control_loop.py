@@ -22,7 +22,9 @@ measured delay ``d`` in place of the simulated one):
   and the next request goes out on schedule.
 
 The first request of an episode is served with delay 0: the loop waits for it (and for
-the server, if it is down) before the episode's clock starts.
+the server, if it is down) before the episode's clock starts. Later requests expected at
+delay 0 are synchronous: the loop waits for them, up to ``max_delay`` steps (then they are
+handled as late ones).
 """
 
 from __future__ import annotations
@@ -32,7 +34,7 @@ import dataclasses
 import os
 import time
 from collections.abc import Iterator
-from concurrent.futures import Future
+from concurrent.futures import Future, wait
 
 import torch
 from tensordict import TensorDictBase
@@ -192,6 +194,10 @@ class RemoteControlLoop:
             if self.metadata[name] != ours:
                 raise ValueError(f"the server's policy has {name}={self.metadata[name]!r} but the executor has "
                                  f"{name}={ours!r}")
+        slots = self.metadata.get("max_delay")
+        if slots is not None and self.executor.delay.max_value > slots:
+            raise ValueError(f"the executor's delay model {self.executor.delay!r} can expect delays up to "
+                             f"{self.executor.delay.max_value}, but the served policy takes at most {slots} pending actions")
         self.max_steps, self.first_request_timeout_s = max_steps, first_request_timeout_s
         self.realtime_priority = realtime_priority
         self.step_periods_s: list[float] = []
@@ -279,8 +285,9 @@ class RemoteControlLoop:
                     requests.append(record)
                     future = self.client.submit(build_request(td, self.metadata))
                     inflight = (record, future)
-                    if expected == 0:  # a synchronous request: the loop waits for it
-                        future.exception(timeout=None)
+                    if expected == 0:  # a synchronous request: the loop waits for it, up to d_max steps
+                        wait([future], timeout=max(executor.max_delay, 1) * self.period_s)
+                    if expected == 0 and future.done():
                         inflight, reply = None, self._settle(record, future)
                         if reply is not None:
                             record.delay, record.outcome = 0, "installed"

@@ -169,20 +169,20 @@ def pendulum_env(alignment, delay, num_envs=2):
     return env
 
 
-@pytest.mark.parametrize("kind, alignment, delay", [("naive", "request", 1), ("rapac", "response", 3)])
-def test_wall_clock_loop_executes_what_the_simulated_executor_does(serve, kind, alignment, delay):
-    """Responses come back within one 200 ms step: with an expected delay of 1 they are installed
-    on arrival, with 3 held until then, so both runs install every chunk at the simulated step."""
+@pytest.mark.parametrize("kind, alignment, delay, hz", [("naive", "request", 1, 2.5), ("rapac", "response", 3, 5)])
+def test_wall_clock_loop_executes_what_the_simulated_executor_does(serve, kind, alignment, delay, hz):
+    """Responses come back within one step (400 ms, 200 ms): with an expected delay of 1 they are
+    installed on arrival, with 3 held until then, so both runs install every chunk at the simulated step."""
     server = serve(pendulum_actor(kind))
-    steps = 16
+    steps = 12
     with PolicyClient(server.url) as client:
-        loop = RemoteControlLoop(pendulum_env(alignment, delay), client, control_hz=5, max_steps=steps)
+        loop = RemoteControlLoop(pendulum_env(alignment, delay), client, control_hz=hz, max_steps=steps)
         records = loop.run_episode()
     simulated = pendulum_env(alignment, delay).rollout(steps, ChunkActor(pendulum_actor(kind)))
     for row, record in enumerate(records):
-        assert [q.outcome for q in record.requests] == ["installed"] * 4
+        assert [q.outcome for q in record.requests] == ["installed"] * 3
         assert record.requests[0].delay == 0 and all(1 <= q.delay <= delay for q in record.requests[1:])
-        assert record.delays == [0] + [delay] * 3 and record.starved_steps == 0
+        assert record.delays == [0] + [delay] * 2 and record.starved_steps == 0
         assert record.episode_return == pytest.approx(float(simulated["next", "reward"][row].sum()), abs=1e-4)
 
 

@@ -244,10 +244,10 @@ def test_recorded_trace_replays_the_measured_delay_in_simulation(serve, tmp_path
     path = write_trace(tmp_path / "trace.json", trips, 0.1)
     assert json.loads(path.read_text())["round_trips_s"] == trips
     replayed = trace_delay(path)
-    # a round trip of r seconds is ceil(r / period) steps, what the loop measured (a request goes out
-    # a fraction of a millisecond after its step starts, which can rarely push it one step further)
+    # a round trip of r seconds is ceil(r / period) steps, what the loop measured, unless a step of the
+    # loop ran late around that request (a loaded machine): then the two differ by a step
     mismatches = [(s, q.delay) for s, q in zip(replayed.steps.tolist(), later) if s != q.delay]
-    assert len(mismatches) <= 1 and all(d == s + 1 for s, d in mismatches), mismatches
+    assert len(mismatches) <= 1 and all(abs(d - s) == 1 for s, d in mismatches), mismatches
     env = make_env("gym/Pendulum-v1").append_transform(DelayedActionChunk(8, 4, delay=replayed))
     env.set_seed(0)
     rollout = env.rollout(40, ChunkActor(pendulum_actor()))

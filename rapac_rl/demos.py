@@ -25,19 +25,21 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from rapac_rl.arguments import non_negative_int, positive_int
+
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(
         prog="python -m rapac_rl.demos",
         description="Record delay-free MPPI expert episodes of a Kinetix level (resumable).")
     parser.add_argument("env", help="kinetix/<level>, e.g. kinetix/cartpole_thrust")
-    parser.add_argument("--episodes", type=int, help="episodes in all (default 500, or the "
+    parser.add_argument("--episodes", type=positive_int, help="episodes in all (default 500, or the "
                         "record's count with --from-record)")
     parser.add_argument("--out", type=Path, required=True, help="output folder")
-    parser.add_argument("--seed", type=int, help="run seed (default 0, or the record's); episode e "
+    parser.add_argument("--seed", type=non_negative_int, help="run seed (default 0, or the record's); episode e "
                         "uses episode_seed(seed, e) for the action noise and the planner")
-    parser.add_argument("--workers", type=int, default=1, help="processes (default 1)")
-    parser.add_argument("--chunk", type=int, default=10, help="episodes per stored chunk")
+    parser.add_argument("--workers", type=positive_int, default=1, help="processes (default 1)")
+    parser.add_argument("--chunk", type=positive_int, default=10, help="episodes per stored chunk")
     parser.add_argument("--samples", type=int, help="override the planner's sample count")
     parser.add_argument("--horizon", type=int, help="override the planning horizon")
     parser.add_argument("--from-record", type=Path, metavar="NPZ", help="replay the episodes "
@@ -99,12 +101,11 @@ def main(argv: list[str] | None = None) -> None:
     level = _level(args.env)
     from concurrent.futures import ProcessPoolExecutor
 
-    from tqdm import tqdm
-
     from rapac_rl.data.demo_records import load_record, record_metadata, save_record
     from rapac_rl.data.demos import add_chunk, finished_episodes, new_metadata, read_metadata
     from rapac_rl.envs.kinetix import LEVELS
     from rapac_rl.experts import expert_config
+    from rapac_rl.progress import progress_bar
 
     if level not in LEVELS:
         raise SystemExit(f"unknown level {level!r}; expected one of {LEVELS}")
@@ -133,7 +134,7 @@ def main(argv: list[str] | None = None) -> None:
         raise SystemExit(f"episodes {[e for e in todo if e not in replay][:5]}... are not in "
                          f"{args.from_record}, and its expert differs from this version's")
     chunks = [todo[i:i + args.chunk] for i in range(0, len(todo), args.chunk)]
-    bar = tqdm(total=episodes, initial=len(done), unit="episode", desc=level)
+    bar = progress_bar(episodes, level, initial=len(done))
 
     def finish(records: dict[int, dict]) -> None:
         nonlocal meta

@@ -14,9 +14,10 @@ from pathlib import Path
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from rapac_rl.arguments import ArgumentParser
     from rapac_rl.remote.protocol import MAX_REQUEST_BYTES
 
-    parser = argparse.ArgumentParser(prog="python -m rapac_rl.serve", description=__doc__.split("\n\n")[0])
+    parser = ArgumentParser(prog="python -m rapac_rl.serve", description=__doc__.split("\n\n")[0])
     parser.add_argument("--checkpoint", type=Path, required=True, help="a final.pt written by python -m rapac_rl.train")
     parser.add_argument("--host", default="127.0.0.1", help="interface to listen on (default: %(default)s)")
     parser.add_argument("--port", type=int, default=8000, help="port (default: %(default)s; 0 picks a free one)")

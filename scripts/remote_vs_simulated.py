@@ -13,41 +13,42 @@ real and simulated success side by side with their binomial standard errors.
 from __future__ import annotations
 
 import argparse
+import functools
 import math
 from pathlib import Path
 
-from rapac_rl.envs import make_env
-from rapac_rl.methods import MethodContext, methods_for
+from rapac_rl.eval import delayed_env
+from rapac_rl.methods import MethodContext, checkpoint_path, methods_for
+from rapac_rl.policies.checkpoint import file_hash, loaded_files
 from rapac_rl.remote.trace import trace_delay
-from rapac_rl.results import ResultStore
+from rapac_rl.results import IDENTITY, PROTOCOL, ResultStore, identity_field
 from rapac_rl.rollouts import collect_episodes, success_rate
-from rapac_rl.transforms import DelayedActionChunk
 
 
 def simulate(record: dict, checkpoints: Path, store: ResultStore, num_envs: int) -> dict:
-    cell = {k: record[k] for k in ResultStore.CELL}
-    if store.has(**cell):
-        return next(r for r in store.records if store.key(r) == store.key(cell))
     task, name, seed = record["task"], record["method"], record["seed"]
-    built = methods_for(task)[name].build(MethodContext(task, seed, record["horizon"], record["execute"], checkpoints,
-                                                        record["noise_scale"]))
+    method = methods_for(task)[name]
+    ctx = MethodContext(task, seed, record["horizon"], record["execute"], checkpoints, record["noise_scale"])
+    path = checkpoint_path(ctx, method.trained)
+    cell = {k: identity_field(record, k) for k in IDENTITY} | {
+        "num_envs": num_envs, "workers": 1, "protocol": PROTOCOL, "remote": None, "control_hz": None,
+        "checkpoints": {str(f): file_hash(f) for f in loaded_files(path, task=task)}, "checkpoint": str(path),
+    }
+    found = store.find(cell)
+    if found is not None:
+        return found
+    built = method.build(ctx)
     if built.corrector is not None:
         raise SystemExit(f"error: {name} runs a transform before the executor; this comparison covers naive and rapac")
     delay = trace_delay(record["trace"], max_delay=record["execute"])
-
-    def create_env():
-        env = make_env(task, num_envs=num_envs, action_noise=record["action_noise"])
-        return env.append_transform(DelayedActionChunk(record["horizon"], record["execute"], delay,
-                                                       alignment=built.alignment))
+    create_env = functools.partial(delayed_env, task, num_envs, record["action_noise"], record["horizon"],
+                                   record["execute"], delay, built.alignment)
     records = collect_episodes(create_env, built.actor, record["episodes"], seed=seed,
                                description=f"{task} {name} simulated with {record['trace']}")
     rate, se = success_rate(records)
     delays = [d for r in records for d in r.delays[1:]]
-    out = {**cell, "episodes": len(records), "success_rate": rate, "success_se": se,
-           "starved_steps": sum(r.starved_steps for r in records), "trace": record["trace"],
-           "simulated_delays": {str(d): delays.count(d) for d in sorted(set(delays))},
-           "horizon": record["horizon"], "execute": record["execute"], "action_noise": record["action_noise"],
-           "checkpoint": built.checkpoint}
+    out = cell | {"success_rate": rate, "success_se": se, "starved_steps": sum(r.starved_steps for r in records),
+                  "trace": record["trace"], "simulated_delays": {str(d): delays.count(d) for d in sorted(set(delays))}}
     store.add(out)
     return out
 

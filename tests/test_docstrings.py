@@ -48,6 +48,7 @@ MODULES = [
     "rapac_rl.policies.pending_tokens",
     "rapac_rl.policies.ema",
     "rapac_rl.transforms.observation_history",
+    "rapac_rl.transforms.episode_budget",
     "rapac_rl.atomic_files",
     "rapac_rl.remote.protocol",
     "rapac_rl.remote.server",
@@ -55,6 +56,9 @@ MODULES = [
     "rapac_rl.remote.control_loop",
     "rapac_rl.remote.trace",
     "rapac_rl.remote.proxy",
+    "rapac_rl.results",
+    "rapac_rl.progress",
+    "rapac_rl.arguments",
 ]
 
 

@@ -257,7 +257,8 @@ def test_recorded_trace_replays_the_measured_delay_in_simulation(serve, tmp_path
 
 # ---------------------------------------------------------------- eval --remote
 def test_eval_remote_writes_records_with_measured_delays_and_a_trace(serve, tmp_path):
-    from rapac_rl.eval import main
+    from rapac_rl.eval import build_parser, main, plan
+    from rapac_rl.results import ResultStore
 
     actor = load_actor(f"{PRETRAINED}/base/final.pt", noise_scale=0.0)
     server = serve(actor)
@@ -278,6 +279,16 @@ def test_eval_remote_writes_records_with_measured_delays_and_a_trace(serve, tmp_
     assert trace["control_period_s"] == pytest.approx(1 / 30)
     with pytest.raises(SystemExit, match="serves 'naive', not the method 'rapac'"):
         main([*args, "--methods", "rapac"])
+    # a served cell is not the simulated cell of the same settings, nor the served one at another rate
+    store = ResultStore(tmp_path / "results.json")
+    simulated = [a for a in args if a not in ("--remote", server.url)] + ["--methods", "naive"]
+    (cell,) = plan(build_parser().parse_args(simulated)).cells
+    assert cell["remote"] is None and store.find(cell) is None
+    assert [names for _, names in store.variants(cell)] == [["remote", "control_hz"]]
+    (cell,) = plan(build_parser().parse_args([*args, "--control-hz", "20"])).cells
+    assert store.find(cell) is None and [names for _, names in store.variants(cell)] == [["control_hz"]]
+    (cell,) = plan(build_parser().parse_args(args)).cells
+    assert store.find(cell) == record
 
 
 def test_loop_refuses_an_executor_that_does_not_fit_the_served_policy(serve):
@@ -321,8 +332,15 @@ def test_serve_and_proxy_commands_refuse_bad_arguments(tmp_path, capsys):
         proxy_main(["--target", "127.0.0.1:8000", "--jitter-ms", "-3"])
 
 
-def test_eval_remote_names_an_unreachable_server(tmp_path):
+def test_eval_remote_names_an_unreachable_server_and_refuses_bad_flags(tmp_path):
     from rapac_rl.eval import main
 
+    args = ["--task", "kinetix/cartpole_thrust", "--remote", "ws://127.0.0.1:9", "--out", str(tmp_path)]
     with pytest.raises(SystemExit, match="error: --remote ws://127.0.0.1:9: could not connect"):
-        main(["--task", "kinetix/cartpole_thrust", "--remote", "ws://127.0.0.1:9", "--out", str(tmp_path)])
+        main(args)
+    with pytest.raises(SystemExit, match=r"error: --control-hz must be a finite number > 0, got 0.0$"):
+        main([*args, "--control-hz", "0"])
+    with pytest.raises(SystemExit, match="error: --remote runs one control loop in this process; --workers must be 1, got 2"):
+        main([*args, "--workers", "2"])
+    with pytest.raises(SystemExit, match="error: --ablation runs several methods"):
+        main([*args, "--ablation", "--delays", "0-2"])

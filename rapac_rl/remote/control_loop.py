@@ -40,8 +40,8 @@ import torch
 from tensordict import TensorDictBase
 from torchrl.envs import Compose, EnvBase, TransformedEnv
 from torchrl.envs.utils import step_mdp
-from tqdm.auto import tqdm
 
+from rapac_rl.progress import progress_bar
 from rapac_rl.remote.actor import build_request
 from rapac_rl.remote.client import PolicyClient, Reply, ServerError
 from rapac_rl.rollouts import EpisodeRecord
@@ -339,9 +339,12 @@ class RemoteControlLoop:
                      ) -> list[RemoteEpisodeRecord]:
         """Runs :meth:`run_episode` until ``episodes`` records are in; the first ``episodes``, by (index, slot)."""
         records: list[RemoteEpisodeRecord] = []
-        with tqdm(total=episodes, desc=description, disable=not progress, leave=False) as bar:
+        bar = progress_bar(episodes, description, disable=not progress, leave=False)
+        try:
             while len(records) < episodes:
                 batch = self.run_episode()
                 records += batch
                 bar.update(min(len(batch), episodes - bar.n))
+        finally:
+            bar.close()
         return records[:episodes]

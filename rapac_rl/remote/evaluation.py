@@ -11,17 +11,19 @@ from torchrl.envs import EnvBase
 
 from rapac_rl.remote.client import PolicyClient
 from rapac_rl.remote.control_loop import OUTCOMES, RemoteControlLoop, RemoteEpisodeRecord
-from rapac_rl.remote.server import file_sha256
 from rapac_rl.remote.trace import write_trace
 
 
-def check_served(metadata: dict, method: str, checkpoint: str | None, url: str) -> None:
-    """Refuses a server that serves another method or another checkpoint file than ``method``'s."""
-    if metadata["method"] != method:
-        raise SystemExit(f"error: {url} serves {metadata['method']!r}, not the method {method!r} of this cell")
-    if checkpoint is not None and Path(checkpoint).exists() and "checkpoint_sha256" in metadata:
-        if file_sha256(checkpoint) != metadata["checkpoint_sha256"]:
-            raise SystemExit(f"error: {url} serves {metadata.get('checkpoint')}, whose bytes differ from {checkpoint}")
+def check_served(metadata: dict, cell: dict, url: str) -> None:
+    """Raises ValueError unless the server serves ``cell``'s method, checkpoint file and noise scale."""
+    if metadata["method"] != cell["method"]:
+        raise ValueError(f"{url} serves {metadata['method']!r}, not the method {cell['method']!r}")
+    expected = cell["checkpoints"].get(cell["checkpoint"])
+    if expected is not None and metadata.get("checkpoint_sha256") != expected:
+        raise ValueError(f"{url} serves {metadata.get('checkpoint')}, whose bytes differ from {cell['checkpoint']}")
+    if metadata["noise_scale"] != cell["noise_scale"]:
+        raise ValueError(f"{url} samples at noise scale {metadata['noise_scale']}, this command at "
+                         f"{cell['noise_scale']} (--noise-scale, python -m rapac_rl.serve --noise-scale)")
 
 
 def quantiles(values: list[float]) -> dict[str, float]:
@@ -50,27 +52,27 @@ def summarize_requests(loop: RemoteControlLoop) -> dict:
     }
 
 
-def evaluate_remote(url: str, create_env: Callable[[], EnvBase], episodes: int, *, method: str,
-                    checkpoint: str | None, control_hz: float, seed: int, trace_path: Path,
+def evaluate_remote(cell: dict, create_env: Callable[[], EnvBase], *, trace_path: Path,
                     description: str = "episodes") -> tuple[list[RemoteEpisodeRecord], dict]:
-    """Runs ``episodes`` wall-clock episodes through the server at ``url``; records and the cell's extra entries.
+    """Runs ``cell``'s episodes in wall-clock time through the server at ``cell["remote"]``, a control step
+    every ``1 / cell["control_hz"]`` seconds; returns the episode records and the cell's extra entries.
 
     Writes every measured round trip to ``trace_path`` (see :mod:`rapac_rl.remote.trace`).
     """
+    url = cell["remote"]
     with PolicyClient(url) as client:
-        check_served(client.metadata, method, checkpoint, url)
+        check_served(client.metadata, cell, url)
         env = create_env()
-        env.set_seed(seed)
-        loop = RemoteControlLoop(env, client, control_hz)
+        env.set_seed(cell["seed"])
+        loop = RemoteControlLoop(env, client, cell["control_hz"])
         reconnects = client.reconnects
         try:
-            records = loop.run_episodes(episodes, description=description)
+            records = loop.run_episodes(cell["episodes"], description=description)
         finally:
             env.close(raise_if_closed=False)
         reconnects = client.reconnects - reconnects
         served = {k: client.metadata.get(k) for k in ("method", "checkpoint", "checkpoint_sha256", "noise_scale")}
     trips = [q.round_trip_s for q in loop.requests if q.round_trip_s is not None]
-    write_trace(trace_path, trips, loop.period_s, remote=url, method=method)
-    extra = {"remote": url, "control_hz": control_hz, "served": served, **summarize_requests(loop), "reconnects": reconnects,
-             "trace": str(trace_path)}
+    write_trace(trace_path, trips, loop.period_s, remote=url, method=cell["method"])
+    extra = {"served": served, **summarize_requests(loop), "reconnects": reconnects, "trace": str(trace_path)}
     return records, extra

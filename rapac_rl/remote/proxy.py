@@ -10,7 +10,6 @@ round trip through the proxy gains two one-way delays, as with netem on loopback
 
 from __future__ import annotations
 
-import argparse
 import asyncio
 import math
 import sys
@@ -18,6 +17,8 @@ import threading
 import time
 
 import numpy as np
+
+from rapac_rl.arguments import ArgumentParser
 
 DISTRIBUTIONS = ("uniform", "normal", "pareto")
 
@@ -168,7 +169,7 @@ class LatencyProxy:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m rapac_rl.remote.proxy", description=__doc__.split("\n\n")[0])
+    parser = ArgumentParser(prog="python -m rapac_rl.remote.proxy", description=__doc__.split("\n\n")[0])
     parser.add_argument("--target", required=True, help="HOST:PORT of the policy server")
     parser.add_argument("--host", default="127.0.0.1", help="interface to listen on (default: %(default)s)")
     parser.add_argument("--port", type=int, default=8100, help="port to listen on (default: %(default)s)")

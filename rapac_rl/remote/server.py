@@ -9,11 +9,9 @@ and the server goes on serving.
 from __future__ import annotations
 
 import asyncio
-import hashlib
 import sys
 import threading
 import time
-from pathlib import Path
 
 import numpy as np
 import torch
@@ -22,6 +20,7 @@ from tensordict.nn import TensorDictModuleBase
 from websockets.asyncio.server import ServerConnection, serve
 from websockets.exceptions import ConnectionClosed
 
+from rapac_rl.policies.checkpoint import file_hash
 from rapac_rl.remote.protocol import (
     MAX_REQUEST_BYTES,
     VERSION,
@@ -46,15 +45,6 @@ REQUEST_KEYS = {
     "queue_mask": ("queue", "mask"),
 }
 """Where each request field goes in the tensordict the actor reads (besides the observation)."""
-
-
-def file_sha256(path: str | Path) -> str:
-    """SHA-256 of a file's bytes (how a client checks which checkpoint a server serves)."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as file:
-        for block in iter(lambda: file.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
 
 
 def method_name(actor: TensorDictModuleBase) -> str:
@@ -90,7 +80,7 @@ def actor_metadata(actor: TensorDictModuleBase, **extra) -> dict:
     checkpoint = getattr(actor, "checkpoint", None)
     if checkpoint is not None:
         meta["checkpoint"] = str(checkpoint)
-        meta["checkpoint_sha256"] = file_sha256(checkpoint)
+        meta["checkpoint_sha256"] = file_hash(checkpoint)
     return {**meta, **extra}
 
 

@@ -31,10 +31,10 @@ def summarise(records: list[dict]) -> dict:
 def evaluate(task: str, episodes: int, out: Path, seed: int = 0) -> dict:
     """Runs the missing episodes of ``task`` and returns the summary (also in the JSON)."""
     import torch
-    from tqdm import tqdm
 
     from rapac_rl.envs.robomimic import RobomimicEnv
     from rapac_rl.experts.robomimic import make_expert, run_episode
+    from rapac_rl.progress import progress_bar
 
     torch.set_num_threads(1)
     path = out / f"{task}.json"
@@ -42,22 +42,25 @@ def evaluate(task: str, episodes: int, out: Path, seed: int = 0) -> dict:
     env = RobomimicEnv(task, seed=seed, terminate_on_success=False)
     expert = make_expert(env)
     out.mkdir(parents=True, exist_ok=True)
-    for i in tqdm(range(len(records), episodes), initial=len(records), total=episodes,
-                  desc=task):
+    bar = progress_bar(episodes, task, initial=len(records))
+    for i in range(len(records), episodes):
         ep = run_episode(env, expert, seed=seed + i)
         records.append(dict(episode=i, seed=seed + i, success=ep.success, length=ep.length,
                             final_stage=ep.final_stage, stages=ep.stages))
         summary = summarise(records)
         write_json_atomic(path, dict(task=task, seed=seed, summary=summary, episodes=records))
+        bar.update(1)
+    bar.close()
     return summarise(records[:episodes])
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m rapac_rl.experts.robomimic.evaluate", description=__doc__.split("\n")[0])
     parser.add_argument("--task", required=True, choices=("can", "square", "transport"))
-    parser.add_argument("--episodes", type=int, default=200)
-    parser.add_argument("--seed", type=int, default=0, help="episode i uses seed + i")
-    parser.add_argument("--out", type=Path, default=Path("results/robomimic_experts"))
+    parser.add_argument("--episodes", type=int, default=200, help="episodes to run (default: 200)")
+    parser.add_argument("--seed", type=int, default=0, help="episode i uses seed + i (default: 0)")
+    parser.add_argument("--out", type=Path, default=Path("results/robomimic_experts"),
+                        help="folder for <task>.json (default: results/robomimic_experts)")
     args = parser.parse_args(argv)
     print(json.dumps(evaluate(args.task, args.episodes, args.out, args.seed), indent=1))
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import functools
+import math
 import shlex
 import sys
 import tempfile
@@ -146,6 +147,12 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--ablation", action="store_true",
                         help="run the cumulative variants of the paper's Table I instead of --methods and print that table")
     add_backend_arguments(parser)
+    parser.add_argument("--remote", default=None, metavar="ws://HOST:PORT",
+                        help="evaluate the method python -m rapac_rl.serve serves there, in wall-clock time at "
+                        "--control-hz: --delays are then the delays the client expects (conditions on), records add "
+                        "the measured ones and OUT/traces/ the round trips (docs/remote.md)")
+    parser.add_argument("--control-hz", type=float, default=30.0,
+                        help="with --remote: control steps per second, > 0 (default: %(default)s, Kinetix's rate)")
     return parser
 
 
@@ -213,8 +220,29 @@ def resolve_noise(args: argparse.Namespace) -> None:
         raise fail(f"--action-noise must be >= 0, got {args.action_noise}")
 
 
-def resolve_methods(args: argparse.Namespace) -> list[str]:
-    """The method ids to run, checked against the tasks' methods."""
+def served_metadata(args: argparse.Namespace) -> dict | None:
+    """With ``--remote``: the hello of the server there, after checking the flags that go with it."""
+    if args.remote is None:
+        return None
+    from rapac_rl.remote import PolicyClient
+
+    if not 0 < args.control_hz < math.inf:
+        raise fail(f"--control-hz must be a finite number > 0, got {args.control_hz}")
+    if args.ablation:
+        raise fail("--ablation runs several methods; --remote evaluates the one method a server serves")
+    if args.workers != 1:
+        raise fail(f"--remote runs one control loop in this process; --workers must be 1, got {args.workers}")
+    if args.backend != "local":
+        raise fail(f"--remote runs its control loop in this process; it does not combine with --backend {args.backend}")
+    try:
+        with PolicyClient(args.remote) as client:
+            return client.metadata
+    except (OSError, ValueError) as error:  # unreachable, or not a ws://HOST:PORT address
+        raise fail(f"--remote {args.remote}: {error}") from None
+
+
+def resolve_methods(args: argparse.Namespace, served: dict | None = None) -> list[str]:
+    """The method ids to run, checked against the tasks' methods (with ``--remote``, the served one by default)."""
     from rapac_rl.methods import ablation_rows, default_methods, methods_for
 
     tasks = args.task
@@ -225,7 +253,10 @@ def resolve_methods(args: argparse.Namespace) -> list[str]:
         if len(args.delays) < 2:
             raise fail(f"--ablation needs at least two delays, got {args.delays}")
         return [m for _, m in ablation_rows(tasks[0])]
-    names = [m for m in args.methods.split(",") if m] if args.methods else default_methods(tasks[0])
+    if args.methods:
+        names = [m for m in args.methods.split(",") if m]
+    else:
+        names = [served["method"]] if served else default_methods(tasks[0])
     unknown = [m for m in names if m not in available]
     if unknown:
         raise fail(f"unknown method(s) {unknown} for {tasks[0]}; available: {', '.join(available)}")
@@ -276,12 +307,21 @@ def plan(args: argparse.Namespace) -> Plan:
     """Checks everything the command needs before the first rollout and lists its cells."""
     resolve_chunking(args)
     resolve_noise(args)
-    methods = resolve_methods(args)
-    out = output_folder(args)
+    served = served_metadata(args)
+    methods = resolve_methods(args, served)
+    args.out = output_folder(args)
     hashes = checkpoint_hashes(args, methods)
     cells = [make_cell(args, hashes, task, name, delay, seed)
              for task in args.task for seed in args.seeds for name in methods for delay in args.delays]
-    return Plan(args.task, methods, cells, out, args)
+    if served:
+        from rapac_rl.remote.evaluation import check_served
+
+        for cell in cells:
+            try:
+                check_served(served, cell, args.remote)
+            except ValueError as error:
+                raise fail(str(error)) from None
+    return Plan(args.task, methods, cells, args.out, args)
 
 
 def make_cell(args: argparse.Namespace, hashes: dict[tuple, dict[str, str]], task: str, method: str,
@@ -306,6 +346,8 @@ def make_cell(args: argparse.Namespace, hashes: dict[tuple, dict[str, str]], tas
         "checkpoints": hashes.get((task, seed, trained), {}),
         "sampler": ":".join(map(str, args.sampler)) if args.sampler else None,
         "estimator": None if estimator is None else repr(estimator),
+        "remote": getattr(args, "remote", None),
+        "control_hz": args.control_hz if getattr(args, "remote", None) else None,
         "checkpoint": str(checkpoint_path(ctx, trained)) if trained else None,
     }
     if not isinstance(delay, int) or estimator is not None:
@@ -363,9 +405,16 @@ def run_cell(cell: dict, args: argparse.Namespace, progress: bool = True) -> dic
                                        cell["noise_scale"], sampler))
     create_env = functools.partial(delayed_env, task, cell["num_envs"], cell["action_noise"], cell["horizon"],
                                    cell["execute"], delay, built.alignment, built.corrector, estimator)
-    start = time.time()
-    records = collect_episodes(create_env, built.actor, cell["episodes"], num_workers=cell["workers"], seed=seed,
-                               progress=progress, description=cell_label(cell))
+    start, measured = time.time(), {}
+    if cell.get("remote"):
+        from rapac_rl.remote.evaluation import evaluate_remote
+
+        trace = args.out / "traces" / f"{task.replace('/', '_')}_{cell['method']}_d{delay}_seed{seed}.json"
+        records, measured = evaluate_remote(cell, create_env, trace_path=trace,
+                                            description=f"{cell_label(cell)} via {cell['remote']}")
+    else:
+        records = collect_episodes(create_env, built.actor, cell["episodes"], num_workers=cell["workers"],
+                                   seed=seed, progress=progress, description=cell_label(cell))
     rate, se = success_rate(records)
     return {k: v for k, v in cell.items() if k != "executor"} | {
         "success_rate": rate, "success_se": se,
@@ -373,7 +422,7 @@ def run_cell(cell: dict, args: argparse.Namespace, progress: bool = True) -> dic
         "starved_steps": sum(r.starved_steps for r in records),
         "description": method.description,
         **({"sampler_used": built.sampler} if built.sampler else {}),
-        **(estimation_error(records) if estimator is not None else {}),
+        **(estimation_error(records) if estimator is not None else {}), **measured,
         "seconds": round(time.time() - start, 2),
     }
 

@@ -37,13 +37,17 @@ SAME_AS_CURRENT = {1: ("kinetix/",)}
 """Per older protocol, the task prefixes on which it gives the current protocol's numbers."""
 
 IDENTITY = ("task", "method", "delay", "seed", "episodes", "horizon", "execute", "action_noise",
-            "noise_scale", "num_envs", "workers", "protocol", "checkpoints", "sampler", "estimator")
+            "noise_scale", "num_envs", "workers", "protocol", "checkpoints", "sampler", "estimator", "remote",
+            "control_hz")
 """Everything that determines a cell's numbers; ``delay`` is a fixed delay or a delay model's ``repr``,
 ``checkpoints`` maps every file loaded to its SHA-256, ``sampler`` is ``--sampler`` (None: each
 diffusion checkpoint's own), ``estimator`` the ``repr`` of the delay estimator whose estimates the
-policy is told (None: the true delay, python -m rapac_rl.estimation_eval)."""
+policy is told (None: the true delay, python -m rapac_rl.estimation_eval), ``remote`` the policy
+server a wall-clock cell ran through (``--remote``; None: simulated delays) at ``control_hz`` steps
+per second."""
 
-LEGACY = {"protocol": 1, "noise_scale": 1.0, "num_envs": 25, "workers": 1, "sampler": None, "estimator": None}
+LEGACY = {"protocol": 1, "noise_scale": 1.0, "num_envs": 25, "workers": 1, "sampler": None, "estimator": None,
+          "remote": None, "control_hz": None}
 """What records written before an entry existed had for it: the defaults of their time."""
 
 

@@ -332,7 +332,7 @@ def test_ctrl_c_in_training_saves_and_the_resumed_run_continues_its_log(tmp_path
 # 8. ------------------------------------------------------------------ --help
 COMMANDS = ["rapac_rl.eval", "rapac_rl.train", "rapac_rl.demos", "rapac_rl.export", "rapac_rl.experts.evaluate",
             "rapac_rl.experts.robomimic.evaluate", "rapac_rl.envs.kinetix.importer", "rapac_rl.envs.kinetix.pictures",
-            "rapac_rl.envs.robomimic.record"]
+            "rapac_rl.envs.robomimic.record", "rapac_rl.serve", "rapac_rl.remote.proxy"]
 
 
 @pytest.mark.parametrize("module", COMMANDS)

@@ -181,8 +181,6 @@ class Plan:
     cells: list[dict]
     out: Path
     args: argparse.Namespace
-    finished: int = 0
-    """Cells run and stored by this command so far."""
 
 
 def fail(message: str) -> SystemExit:
@@ -428,31 +426,27 @@ def run_cell(cell: dict, args: argparse.Namespace, progress: bool = True) -> dic
 
 
 def run_cells(work: Plan, store, todo: list[dict]) -> None:
-    """Runs and stores the cells of ``todo`` (``work.finished`` counts them): one after the other
-    in this process, or with ``--backend ray`` as Ray tasks (:mod:`rapac_rl.ray_backend`)."""
+    """Runs and stores the cells of ``todo``: one after the other in this process, or with
+    ``--backend ray`` as Ray tasks (:mod:`rapac_rl.ray_backend`)."""
     from rapac_rl.progress import progress_bar
-
-    def stored(record: dict) -> None:
-        store.add(record)
-        work.finished += 1
 
     if not todo:
         return
     if work.args.backend == "ray":
         from rapac_rl.ray_backend import run_cells_on_ray
 
-        run_cells_on_ray(todo, stored, work.args, address=work.args.address)
+        run_cells_on_ray(todo, store.add, work.args, address=work.args.address)
         return
     bar = progress_bar(len(todo), "cells")
     for cell in todo:
-        stored(run_cell(cell, work.args))
+        store.add(run_cell(cell, work.args))
         bar.update(1)
     bar.close()
 
 
-def interrupted(work: Plan, store, todo: list[dict], argv: list[str]) -> str:
-    """The line a Ctrl-C ends with: what is saved, and the command that goes on."""
-    saved = len(work.cells) - len(todo) + work.finished
+def interrupted(work: Plan, store, argv: list[str]) -> str:
+    """The line a Ctrl-C ends with: what is saved (counted in the store itself), and the command that goes on."""
+    saved = sum(type(store)(store.path).find(c) is not None for c in work.cells)
     rest = [a for a in argv if a != "--overwrite"]
     again = " (without --overwrite, so the cells it already ran again are kept)" if len(rest) < len(argv) else ""
     return (f"interrupted: {saved} of {len(work.cells)} cells are saved in {store.path}; "
@@ -504,7 +498,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         run_cells(work, store, todo)
     except KeyboardInterrupt:
-        print("\n" + interrupted(work, store, todo, argv), file=sys.stderr)
+        print("\n" + interrupted(work, store, argv), file=sys.stderr)
         return 130
     report(work, store)
     return 0

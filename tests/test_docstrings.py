@@ -51,6 +51,7 @@ MODULES = [
     "rapac_rl.transforms.observation_history",
     "rapac_rl.transforms.episode_budget",
     "rapac_rl.atomic_files",
+    "rapac_rl.remote.service",
     "rapac_rl.remote.protocol",
     "rapac_rl.remote.server",
     "rapac_rl.remote.actor",

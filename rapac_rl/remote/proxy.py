@@ -13,12 +13,12 @@ from __future__ import annotations
 import asyncio
 import math
 import sys
-import threading
 import time
 
 import numpy as np
 
 from rapac_rl.arguments import ArgumentParser
+from rapac_rl.remote.service import BackgroundService
 
 DISTRIBUTIONS = ("uniform", "normal", "pareto")
 
@@ -67,7 +67,7 @@ class Latency:
         return f"Latency(delay_s={self.delay_s}, jitter_s={self.jitter_s}, distribution={self.distribution!r})"
 
 
-class LatencyProxy:
+class LatencyProxy(BackgroundService):
     """Forwards TCP connections from ``listen`` to ``target``, each direction delayed by ``latency``.
 
     Args:
@@ -93,14 +93,13 @@ class LatencyProxy:
         >>> proxy.stop(); server.stop()
     """
 
+    name = "rapac-latency-proxy"
+
     def __init__(self, target_host: str, target_port: int, latency: Latency, *, host: str = "127.0.0.1",
                  port: int = 0, seed: int = 0):
         self.target_host, self.target_port, self.latency = target_host, target_port, latency
-        self.host, self.port = host, port
+        super().__init__(host, port)
         self.rng = np.random.default_rng(seed)
-        self._loop: asyncio.AbstractEventLoop | None = None
-        self._stopped: asyncio.Event | None = None
-        self._thread: threading.Thread | None = None
 
     @property
     def url(self) -> str:
@@ -139,33 +138,8 @@ class LatencyProxy:
             return
         await asyncio.gather(self._pipe(client_reader, server_writer), self._pipe(server_reader, client_writer))
 
-    async def _serve(self, ready: threading.Event | None = None) -> None:
-        self._loop, self._stopped = asyncio.get_running_loop(), asyncio.Event()
-        server = await asyncio.start_server(self._handle, self.host, self.port)
-        self.port = server.sockets[0].getsockname()[1]
-        if ready is not None:
-            ready.set()
-        async with server:
-            await self._stopped.wait()
-
-    def serve_forever(self) -> None:
-        asyncio.run(self._serve())
-
-    def start(self) -> LatencyProxy:
-        """Runs the proxy in a background thread; returns once it listens."""
-        ready = threading.Event()
-        self._thread = threading.Thread(target=asyncio.run, args=(self._serve(ready),), daemon=True,
-                                        name="rapac-latency-proxy")
-        self._thread.start()
-        if not ready.wait(10):
-            raise RuntimeError(f"the latency proxy did not start listening on {self.host}:{self.port}")
-        return self
-
-    def stop(self) -> None:
-        if self._loop is not None and self._thread is not None:
-            self._loop.call_soon_threadsafe(self._stopped.set)
-            self._thread.join(10)
-            self._thread = None
+    async def _listen(self) -> asyncio.Server:
+        return await asyncio.start_server(self._handle, self.host, self.port)
 
 
 def main(argv: list[str] | None = None) -> int:

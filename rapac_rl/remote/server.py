@@ -8,9 +8,7 @@ and the server goes on serving.
 
 from __future__ import annotations
 
-import asyncio
 import sys
-import threading
 import time
 
 import numpy as np
@@ -21,6 +19,7 @@ from websockets.asyncio.server import ServerConnection, serve
 from websockets.exceptions import ConnectionClosed
 
 from rapac_rl.policies.checkpoint import file_hash
+from rapac_rl.remote.service import BackgroundService
 from rapac_rl.remote.protocol import (
     MAX_REQUEST_BYTES,
     VERSION,
@@ -84,7 +83,7 @@ def actor_metadata(actor: TensorDictModuleBase, **extra) -> dict:
     return {**meta, **extra}
 
 
-class PolicyServer:
+class PolicyServer(BackgroundService):
     """Serves ``actor`` over websockets; :meth:`serve_forever` in the foreground, :meth:`start` in a thread.
 
     Args:
@@ -107,14 +106,15 @@ class PolicyServer:
         >>> server.stop()
     """
 
+    name = "rapac-policy-server"
+    start_timeout_s = 30.0
+
     def __init__(self, actor: TensorDictModuleBase, metadata: dict, *, host: str = "127.0.0.1", port: int = 8000,
                  max_request_bytes: int = MAX_REQUEST_BYTES):
-        self.actor, self.host, self.port = actor, host, port
+        super().__init__(host, port)
+        self.actor = actor
         self.metadata = {**metadata, "max_request_bytes": max_request_bytes}
         self.max_request_bytes = max_request_bytes
-        self._loop: asyncio.AbstractEventLoop | None = None
-        self._stopped: asyncio.Event | None = None
-        self._thread: threading.Thread | None = None
 
     @property
     def url(self) -> str:
@@ -168,35 +168,9 @@ class PolicyServer:
         except ConnectionClosed:
             pass  # the client went away, possibly with a request in flight
 
-    async def _serve(self, ready: threading.Event | None = None) -> None:
+    async def _listen(self):
         # OpenMP's thread count is per calling thread: without this a server thread computes with
         # every core and, through other reduction orders, 1 ulp away from the same actor in process
         torch.set_num_threads(torch.get_num_threads())
-        self._loop, self._stopped = asyncio.get_running_loop(), asyncio.Event()
-        async with serve(self._handle, self.host, self.port, compression=None,
-                         max_size=FRAME_LIMIT_FACTOR * self.max_request_bytes) as server:
-            self.port = server.sockets[0].getsockname()[1]
-            if ready is not None:
-                ready.set()
-            await self._stopped.wait()
-
-    def serve_forever(self) -> None:
-        """Serves in this thread until interrupted."""
-        asyncio.run(self._serve())
-
-    def start(self) -> PolicyServer:
-        """Serves in a background thread; returns once it listens."""
-        ready = threading.Event()
-        self._thread = threading.Thread(target=asyncio.run, args=(self._serve(ready),), daemon=True,
-                                        name="rapac-policy-server")
-        self._thread.start()
-        if not ready.wait(30):
-            raise RuntimeError(f"the policy server did not start listening on {self.host}:{self.port}")
-        return self
-
-    def stop(self) -> None:
-        """Stops a server started with :meth:`start` and closes its connections."""
-        if self._loop is not None and self._thread is not None:
-            self._loop.call_soon_threadsafe(self._stopped.set)
-            self._thread.join(10)
-            self._thread = None
+        return serve(self._handle, self.host, self.port, compression=None,
+                     max_size=FRAME_LIMIT_FACTOR * self.max_request_bytes)

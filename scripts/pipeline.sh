@@ -29,6 +29,9 @@ environment (defaults in brackets):
   PRETRAINED [none kinetix, pretrained robomimic]  where finished trainings are exported without
                       their training state (python -m rapac_rl.export) and evaluated from; a
                       training whose export is there is not run again
+  BASE_BAR [none kinetix; 0.8 can, square; 0.6 transport]  before any pathway is trained, the
+                      base's delay-free Naive cell is evaluated (and kept as the sweep's cell);
+                      the pipeline stops if a seed's success is below BASE_BAR (empty: no check)
   ABLATION [1]        also train and evaluate the Table I variants (rapac-lora, rapac-target)
   JOBS [1]            parallel lanes for the trainings and the evaluations (one per free core)
   COMMIT [0]          1: git-commit every exported checkpoint and every evaluated cell as it lands
@@ -49,7 +52,7 @@ case $family in
         [[ -f $record ]] && demo_args=(--from-record "$record" ${EPISODES:+--episodes "$EPISODES"})
         python -m rapac_rl.demos "$task" --out "$demos" --workers "${WORKERS:-1}" "${demo_args[@]}"
         eval_episodes=${EVAL_EPISODES:-100} num_envs=${NUM_ENVS:-25} eval_workers=${EVAL_WORKERS:-1}
-        pretrained=${PRETRAINED:-} ;;
+        pretrained=${PRETRAINED:-} base_bar=${BASE_BAR:-} ;;
     robomimic)
         demos=${DEMOS:-data/robomimic}/$name.hdf5 delays=0-7 steps=${STEPS:-1500} base_steps=${BASE_STEPS:-10000}
         base_args=${BASE_ARGS---lr 5e-4 --batch-size 128 --warmup-steps 250}
@@ -57,7 +60,9 @@ case $family in
         [[ -f $record ]] && demo_args=(--from-record "$record" --workers "${WORKERS:-2}" ${EPISODES:+--episodes "$EPISODES"})
         python -m rapac_rl.envs.robomimic.record --task "$name" --out "$demos" "${demo_args[@]}"
         eval_episodes=${EVAL_EPISODES:-50} num_envs=${NUM_ENVS:-5} eval_workers=${EVAL_WORKERS:-2}
-        pretrained=${PRETRAINED-pretrained} ;;
+        pretrained=${PRETRAINED-pretrained} default_bar=0.8
+        [[ $name == transport ]] && default_bar=0.6
+        base_bar=${BASE_BAR-$default_bar} ;;
     *) echo "error: unknown task family in TASK=$task (kinetix/<level> or robomimic/<task>)" >&2; exit 2 ;;
 esac
 jobs=${JOBS:-1}
@@ -106,8 +111,6 @@ kinds=(full a2c2) methods=(naive rtc a2c2 rapac)
 [[ ${ABLATION:-1} == 1 ]] && kinds+=(lora target) methods+=(rapac-lora rapac-target)
 pathways=()
 for seed in "${seeds[@]}"; do for kind in "${kinds[@]}"; do pathways+=("$seed:$kind"); done; done
-run_lanes train_base "${seeds[@]}"
-run_lanes train_pathway "${pathways[@]}"
 seed_list=$(IFS=,; echo "${seeds[*]}")
 evaluate() { python -m rapac_rl.eval --task "$task" --seeds "$seed_list" --episodes "$eval_episodes" \
     --num-envs "$num_envs" --workers "$eval_workers" --checkpoints "$evaluated" --out "$results" "$@"; }
@@ -115,6 +118,22 @@ evaluate_cell() {  # METHOD:DELAY
     evaluate --methods "${1%%:*}" --delays "${1#*:}"
     commit "$results/results.json" "$task seeds $seed_list: ${1%%:*} at d = ${1#*:} (scripts/pipeline.sh)"
 }
+run_lanes train_base "${seeds[@]}"
+if [[ -n $base_bar ]]; then
+    evaluate_cell naive:0
+    python - "$results/results.json" "$task" "$base_bar" "${seeds[@]}" <<'PY'
+import json, sys
+path, task, bar, seeds = sys.argv[1], sys.argv[2], float(sys.argv[3]), [int(s) for s in sys.argv[4:]]
+found = {r["seed"]: r for r in json.load(open(path))
+         if r["task"] == task and r["method"] == "naive" and r["delay"] == 0}
+low = [f"seed {s}: {found[s]['success_rate']:.3f} of {found[s]['episodes']} episodes" for s in seeds
+       if found[s]["success_rate"] < bar]
+if low:
+    sys.exit(f"error: the {task} base is below BASE_BAR={bar} delay-free ({'; '.join(low)}); "
+             "improve the base (docs/results/robomimic.md) before training pathways")
+PY
+fi
+run_lanes train_pathway "${pathways[@]}"
 cells=()
 for d in $(python -c "from rapac_rl.eval import parse_int_list; print(*parse_int_list('$delays'))"); do
     for m in "${methods[@]}"; do cells+=("$m:$d"); done

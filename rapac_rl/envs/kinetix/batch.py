@@ -92,7 +92,7 @@ class SceneBatch:
         """Writes ``state`` ([len(env_ids) or N, D, 6]) into the spaces; clears contacts.
 
         Contact and joint warm-starting caches stay as they are (about 2e-5 m of drift
-        over 30 steps against a fresh space); :meth:`reset` starts from scratch instead.
+        over 30 steps against a fresh space); :meth:`reset` clears them too.
         """
         ids = list(range(self.num_envs) if env_ids is None else env_ids)
         state = np.asarray(state, dtype=np.float64).reshape(len(ids), self.plan.num_dynamic, 6)
@@ -106,19 +106,14 @@ class SceneBatch:
     def reset(self, env_ids: Sequence[int] | None = None) -> None:
         """Puts the chosen copies (all by default) back at the level's start state.
 
-        Each chosen copy gets a freshly built space, so that no contact or joint
-        warm-starting carries over from the previous episode: an episode's trajectory
-        depends only on its actions, not on the copy's history.
+        Each chosen copy is restarted exactly as a freshly built space (see
+        :meth:`~.builder.BuiltSpace.restart`), so that no contact or joint warm-starting
+        carries over from the previous episode: an episode's trajectory depends only on its
+        actions, not on the copy's history.
         """
         ids = list(range(self.num_envs) if env_ids is None else env_ids)
         for i in ids:
-            copy = build_space(self.plan, self.contacts[i])
-            self.copies[i], self.spaces[i] = copy, copy.space
-            self._space_handles[i] = copy.space._space
-            self._io.replace(i, copy.space)
-            self._thrusters[i] = self._thruster_table(copy)
-            self._motor_handles[i] = self._motor_table(copy)
-            self.contacts[i] = False
+            self.copies[i].restart()
         self._io.read(ids)
 
     # -- dynamics ----------------------------------------------------------------------

@@ -24,6 +24,7 @@ from functools import cached_property
 
 import numpy as np
 import pymunk
+from pymunk._chipmunk import lib as _cp
 
 from .scene import CollisionMode, Role, Scene, components
 
@@ -212,13 +213,60 @@ class BuiltSpace:
 
     ``contacts`` is a bool array [2] the collision handlers set to True when the green
     body touches a red (``[0]``) or a blue (``[1]``) one; the caller clears it.
+    :meth:`restart` puts the copy back exactly in the state :func:`build_space` left it in.
     """
 
     space: pymunk.Space
     bodies: list[pymunk.Body]  # dynamic rigid bodies, in plan order
-    shapes: list[pymunk.Shape]  # one per scene body
+    shapes: list[pymunk.Shape]  # one per scene body, in the order they were added
     contacts: np.ndarray
     motors: list[pymunk.SimpleMotor]  # one per plan motor, driven by the caller
+    start_pose: np.ndarray  # [D, 3] (x, y, angle) of each body in ``bodies`` at the start
+    constraints: list[pymunk.Constraint]  # all, in the order they were added
+    start_max_force: list[float]  # of each of ``constraints`` at the start
+
+    def restart(self) -> None:
+        """Puts the copy back at the level's start state, as if it had just been built.
+
+        Tens of times cheaper than building a new space, and the same trajectories bit for
+        bit (tests/test_kinetix_reset.py checks it on every level): besides the bodies'
+        poses and velocities, chipmunk carries state from one step to the next, and all of it
+        goes back to a new space's:
+
+        - the contact caches (arbiters with their accumulated impulses) and the spatial
+          index (its tree and cached pairs): every shape leaves the space and comes back in
+          its original order, under its original id (the shape id counter restarts at 0);
+        - the constraints' accumulated impulses and the bodies' bias velocities: one physics
+          step with no shape in the space and every constraint's force limit at 0 clamps
+          each accumulated impulse to 0 (every constraint of these scenes clamps it to
+          ``max_force * dt``) and spends the bias velocities; the force limits and the
+          motors' rates then go back to their start values;
+        - the previous time step, whose ratio to the next scales the warm-starting impulses:
+          back to 0, as in a space never stepped.
+        """
+        space = self.space._space
+        shapes = [shape._shape for shape in self.shapes]
+        constraints = [constraint._constraint for constraint in self.constraints]
+        for shape in shapes:
+            _cp.cpSpaceRemoveShape(space, shape)
+        for constraint in constraints:
+            _cp.cpConstraintSetMaxForce(constraint, 0.0)
+        _cp.cpSpaceStep(space, PHYSICS_DT)
+        for constraint, max_force in zip(constraints, self.start_max_force):
+            _cp.cpConstraintSetMaxForce(constraint, max_force)
+        for motor in self.motors:
+            _cp.cpSimpleMotorSetRate(motor._constraint, 0.0)
+        for body, (x, y, angle) in zip(self.bodies, self.start_pose.tolist()):
+            handle = body._body
+            _cp.cpBodySetPosition(handle, (x, y))
+            _cp.cpBodySetAngle(handle, angle)
+            _cp.cpBodySetVelocity(handle, (0.0, 0.0))
+            _cp.cpBodySetAngularVelocity(handle, 0.0)
+        _cp.cpSpaceSetShapeIDCounter(space, 0)
+        for shape in shapes:
+            _cp.cpSpaceAddShape(space, shape)
+        _cp.cpSpaceSetCurrentTimeStep(space, 0.0)
+        self.contacts[:] = False
 
 
 def _touch(arbiter: pymunk.Arbiter, space: pymunk.Space, flag: tuple[np.ndarray, int]) -> None:
@@ -295,5 +343,7 @@ def build_space(plan: ScenePlan, contacts: np.ndarray | None = None) -> BuiltSpa
     contacts = np.zeros(2, dtype=bool) if contacts is None else contacts
     space.on_collision(Role.GREEN, Role.RED, pre_solve=_touch, data=(contacts, 0))
     space.on_collision(Role.GREEN, Role.BLUE, pre_solve=_touch, data=(contacts, 1))
-    return BuiltSpace(space=space, bodies=bodies, shapes=shapes, contacts=contacts,
-                      motors=motors)
+    constraints = list(space.constraints)
+    return BuiltSpace(space=space, bodies=bodies, shapes=shapes, contacts=contacts, motors=motors,
+                      start_pose=plan.dynamic_pose, constraints=constraints,
+                      start_max_force=[c.max_force for c in constraints])

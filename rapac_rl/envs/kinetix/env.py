@@ -180,7 +180,7 @@ class KinetixEnv(EnvBase):
 
         ``steps``, if given, sets those copies' episode step counters (for truncation).
         Contact warm-starting caches are kept, which restores trajectories to ~1e-5 m
-        (a reset, by contrast, rebuilds the copy from scratch).
+        (a reset, by contrast, restarts the copy as a freshly built space).
         """
         self.sim.set_state(state, env_ids)
         if steps is not None:

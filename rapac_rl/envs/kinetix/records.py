@@ -79,11 +79,6 @@ class BodyRecords:
             self.records[i] = self._views[i]
         return self.records
 
-    def replace(self, env_id: int, space: pymunk.Space) -> None:
-        """Points slot ``env_id`` at a new space built like the old one."""
-        self._space_objects[env_id] = space
-        self._spaces[env_id] = space._space
-
     def write(self, env_id: int, records: np.ndarray) -> None:
         """Writes whole records [R, 6] into one space (public pymunk path; not hot)."""
         buffer = pb.Buffer()

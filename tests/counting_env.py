@@ -91,7 +91,7 @@ class CountingChunkPolicy(TensorDictModuleBase):
     def __init__(self, horizon: int):
         super().__init__()
         self.horizon = horizon
-        self.in_keys = ["observation"]
+        self.in_keys = ["observation", ("pending", "mask")]  # the mask where the executor provides one
         self.out_keys = ["action_chunk"]
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:

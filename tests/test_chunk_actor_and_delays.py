@@ -36,6 +36,23 @@ def test_chunk_actor_calls_only_requesting_rows():
     assert calls == [3, 1], "no request, no call"
 
 
+def test_chunk_actor_hands_the_requested_rows_of_the_declared_inputs():
+    seen = []
+
+    def plan(obs, mask):
+        seen.append((obs.clone(), mask.clone()))
+        return obs.unsqueeze(-2).expand(-1, 4, -1).clone()
+
+    module = TensorDictModule(plan, in_keys=["observation", ("pending", "mask")], out_keys=["action_chunk"])
+    data = td([True, False, True, True])
+    data.set(("pending", "mask"), torch.tensor([[True, False], [True, True], [False, False], [True, True]]))
+    data.set(("executor", "step"), torch.zeros(4, 1))  # carried by the rollout, not read by the module
+    out = ChunkActor(module)(data)
+    (obs, mask), = seen
+    assert obs.squeeze(-1).tolist() == [0.0, 2.0, 3.0] and mask.tolist() == [[True, False], [False, False], [True, True]]
+    assert out["action_chunk"][:, 0, 0].tolist() == [0.0, 0.0, 2.0, 3.0]
+
+
 def test_chunk_actor_needs_a_request_before_knowing_shapes():
     with pytest.raises(RuntimeError, match="has not answered a request yet"):
         ChunkActor(counting_module([]))(td([False, False]))

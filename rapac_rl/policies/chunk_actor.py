@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import torch
-from tensordict import TensorDictBase
+from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from tensordict.utils import NestedKey
 
@@ -14,7 +14,9 @@ class ChunkActor(TensorDictModuleBase):
     An expensive chunk policy then runs once per request instead of once per control
     step, as with torchrl's :class:`~torchrl.modules.MultiStepActorWrapper`. Rows without a
     request get zeros in every output, so that rollouts stack: the executor reads the chunk
-    only where it requested one.
+    only where it requested one. Where only some rows request, the module gets a tensordict
+    of those rows holding its ``in_keys`` (the entries it declares it reads, those present);
+    where all do, it gets the whole tensordict.
 
     Args:
         module: a tensordict module that writes ``"action_chunk"`` (and possibly more keys).
@@ -53,8 +55,9 @@ class ChunkActor(TensorDictModuleBase):
             out = self.module(tensordict)
             self._remember_shapes(out, out.ndim)
             return out
-        if request.any():
-            answered = self.module(tensordict[request])
+        answering = bool(request.any())
+        if answering:
+            answered = self.module(self._requested_rows(tensordict, request))
             self._remember_shapes(answered, 1)
         elif len(self._out_shapes) < len(self.out_keys):
             raise RuntimeError(
@@ -64,10 +67,23 @@ class ChunkActor(TensorDictModuleBase):
         for key in self.out_keys:
             shape, dtype = self._out_shapes[key]
             full = torch.zeros(*tensordict.shape, *shape, dtype=dtype, device=request.device)
-            if request.any():
+            if answering:
                 full[request] = answered.get(key)
             tensordict.set(key, full)
         return tensordict
+
+    def _requested_rows(self, tensordict: TensorDictBase, request: torch.Tensor) -> TensorDictBase:
+        """The module's inputs at the requested rows (``tensordict[request]`` reduced to its in_keys).
+
+        Indexing only the entries the module reads costs a fraction of indexing the whole
+        tensordict, which carries the executor's entries besides the observation.
+        """
+        rows = TensorDict(batch_size=[int(request.sum())], device=tensordict.device)
+        for key in self.module.in_keys:
+            value = tensordict.get(key, None)
+            if value is not None:
+                rows.set(key, value[request])
+        return rows
 
     def _remember_shapes(self, out: TensorDictBase, batch_dims: int) -> None:
         for key in self.out_keys:

@@ -4,8 +4,10 @@ The env carries the usual :class:`~rapac_rl.transforms.DelayedActionChunk`, whos
 model now gives the delay the client *expects* for each request (what the pending
 actions and the policy are conditioned on). The executor keeps the queue, exposes the
 pending actions, executes, pops and counts starvation exactly as in simulation; this loop
-only decides, from the clock, when a response is installed (DESIGN.md's timeline with the
-measured delay ``d`` in place of the simulated one):
+only decides, from the clock, when a response is there, and hands it to the executor
+(:meth:`~rapac_rl.transforms.DelayedActionChunk.receive`), which installs it as it installs
+its own in estimator mode (DESIGN.md's timeline with the measured delay ``d`` as the true
+delay and the expected one as its estimate):
 
 - a request goes out at each request step without waiting (a background thread sends it);
   its measured delay is the number of control steps from the request to the first step
@@ -90,29 +92,6 @@ def find_executor(env: EnvBase) -> DelayedActionChunk:
         if isinstance(transform, Compose):
             transforms.extend(transform.transforms)
     raise ValueError(f"{type(env).__name__} has no DelayedActionChunk transform; append one to drive it remotely")
-
-
-def install_chunk(executor: DelayedActionChunk, tensordict: TensorDictBase, chunk: torch.Tensor,
-                  expected: int, delay: int) -> None:
-    """Replaces the executor's queue in ``tensordict`` by a response measured at ``delay`` steps.
-
-    The executor's own installation with ``delay == expected``, shifted by the lateness
-    ``delay - expected``. At a request step the pending entries are rebuilt from the new queue.
-    """
-    rows = tensordict.shape
-    aligned, mask = executor._align(chunk, torch.full((*rows, 1), expected, dtype=torch.int64))
-    late = delay - expected
-    aligned = torch.cat([aligned[..., late:, :], torch.zeros_like(aligned[..., :late, :])], -2)
-    mask = torch.nn.functional.pad(mask[..., late:], (0, late))
-    start = (expected if executor.alignment == "request" else 0) + late
-    tensordict.set(executor.queue_keys["actions"], aligned)
-    tensordict.set(executor.queue_keys["mask"], mask)
-    tensordict.set(executor.state_keys["chunk_index"], torch.full((*rows, 1), start, dtype=torch.int64))
-    if tensordict.get(executor.request_key).any():
-        pending, pending_mask = executor._pending(aligned, mask, tensordict.get(executor.executed_action_key),
-                                                  tensordict.get(executor.pending_keys["delay"]))
-        tensordict.set(executor.pending_keys["actions"], pending)
-        tensordict.set(executor.pending_keys["mask"], pending_mask)
 
 
 def wait_until(deadline: float, spin_s: float = 0.0015) -> None:
@@ -249,10 +228,10 @@ class RemoteControlLoop:
         reconnects_before = self.client.reconnects
         reply = self._first_chunk(td)
         requests = [RequestRecord(0, 0, 0, reply.round_trip_s, reply.compute_s, "installed")]
-        install_chunk(executor, td, self._chunk(reply, td), 0, 0)
+        executor.receive(td, self._chunk(reply, td), 0)
         inflight: tuple[RequestRecord, Future] | None = None
         abandoned: list[tuple[RequestRecord, Future]] = []
-        held: tuple[RequestRecord, torch.Tensor] | None = None
+        held: RequestRecord | None = None  # an early response the executor holds until its expected step
         alive = torch.ones(rows, dtype=torch.bool)
         returns, lengths = torch.zeros(rows, dtype=torch.float64), torch.zeros(rows, dtype=torch.int64)
         success, starved = [None] * rows, [0] * rows
@@ -268,14 +247,13 @@ class RemoteControlLoop:
                         record.delay = step - record.step
                         if record.delay > executor.max_delay:
                             record.outcome = "late"
-                        elif record.delay < record.expected_delay:
-                            held = (record, self._chunk(reply, td))
                         else:
-                            install_chunk(executor, td, self._chunk(reply, td), record.expected_delay, record.delay)
-                            record.outcome = "installed"
-                if held is not None and step - held[0].step == held[0].expected_delay:
-                    install_chunk(executor, td, held[1], held[0].expected_delay, held[0].expected_delay)
-                    held[0].outcome, held = "installed", None
+                            executor.receive(td, self._chunk(reply, td), record.delay)
+                            early = record.delay < record.expected_delay
+                            record.outcome = "unfinished" if early else "installed"  # until its step comes
+                            held = record if early else held
+                if held is not None and step - held.step == held.expected_delay:
+                    held.outcome, held = "installed", None
                 if bool(td.get(executor.request_key).any()):
                     if inflight is not None:
                         inflight[0].outcome = "late"
@@ -291,7 +269,7 @@ class RemoteControlLoop:
                         inflight, reply = None, self._settle(record, future)
                         if reply is not None:
                             record.delay, record.outcome = 0, "installed"
-                            install_chunk(executor, td, self._chunk(reply, td), 0, 0)
+                            executor.receive(td, self._chunk(reply, td), 0)
             now = time.perf_counter()
             if last_start is not None:
                 self.step_periods_s.append(now - last_start)
@@ -312,8 +290,6 @@ class RemoteControlLoop:
             if not alive.any():
                 break
             wait_until(start + (step + 1) * self.period_s)
-        if held is not None:
-            held[0].outcome = "unfinished"
         if inflight is not None:
             inflight[0].outcome = "unfinished"
         for record, future in [*abandoned, *([inflight] if inflight else [])]:

@@ -8,7 +8,7 @@ from tensordict.utils import NestedKey
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 
 from rapac_rl.transforms.delay_estimators import DelayEstimator
-from rapac_rl.transforms.delay_models import DelayModel, as_delay_model
+from rapac_rl.transforms.delay_models import DelayModel, FixedDelay, as_delay_model
 from rapac_rl.transforms.seeding import SeededTransform, derive_seed
 
 ALIGNMENTS = ("response", "request")
@@ -172,6 +172,13 @@ class DelayedActionChunk(SeededTransform):
                       "measured_delays", "measured_count")
         }
         self.executed_index_key = executed_index_key
+        # Known at construction, these let the hot path skip work that cannot change anything:
+        # with a delay that is always 0 and no estimator nothing is ever pending or in flight,
+        # and with the true delay told to the policy a response-aligned chunk is never shifted.
+        self._synchronous = self.delay.max_value == 0 and estimator is None
+        self._offset_is_zero = estimator is None and (alignment == "response" or self.delay.max_value == 0)
+        self._fresh_cache: dict[tuple, dict[NestedKey, torch.Tensor]] = {}
+        self._constants: dict[tuple, torch.Tensor] = {}
 
     def seed(self, seed: int) -> None:
         super().seed(seed)
@@ -247,10 +254,15 @@ class DelayedActionChunk(SeededTransform):
 
     # ---------------------------------------------------------------- reset
     def _fresh_state(self, tensordict_reset: TensorDictBase) -> dict[NestedKey, torch.Tensor]:
-        action_spec = self.parent.full_action_spec[self.action_key]
-        specs = self._entry_specs(action_spec, tensordict_reset.shape, tensordict_reset.device)
-        state = {key: spec.zero() for key, spec in specs.items()}
-        state[self.request_key] = ~state[self.request_key]
+        """The entries of a reset row, built once per batch shape and device (callers must not modify them)."""
+        cache_key = (tuple(tensordict_reset.shape), tensordict_reset.device)
+        state = self._fresh_cache.get(cache_key)
+        if state is None:
+            action_spec = self.parent.full_action_spec[self.action_key]
+            specs = self._entry_specs(action_spec, tensordict_reset.shape, tensordict_reset.device)
+            state = {key: spec.zero() for key, spec in specs.items()}
+            state[self.request_key] = ~state[self.request_key]
+            self._fresh_cache[cache_key] = state
         return state
 
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
@@ -259,11 +271,11 @@ class DelayedActionChunk(SeededTransform):
         if reset is not None and not reset.all() and tensordict.get(self.request_key, None) is not None:
             reset = reset.reshape(tensordict_reset.shape)
             for key, fresh in state.items():
-                old = tensordict.get(key)
                 mask = reset.reshape(*reset.shape, *(1,) * (fresh.ndim - reset.ndim))
-                state[key] = torch.where(mask, fresh, old)
-        for key, value in state.items():
-            tensordict_reset.set(key, value)
+                tensordict_reset.set(key, torch.where(mask, fresh, tensordict.get(key)))
+        else:
+            for key, fresh in state.items():
+                tensordict_reset.set(key, fresh.clone())
         return tensordict_reset
 
     def _reset_on_native_autoreset(
@@ -271,26 +283,89 @@ class DelayedActionChunk(SeededTransform):
     ) -> TensorDictBase:
         return self._reset(tensordict, tensordict_reset)
 
-    # ---------------------------------------------------------------- step
-    def _read_chunk(self, tensordict: TensorDictBase, request: torch.Tensor, ref: torch.Tensor) -> torch.Tensor:
-        chunk = tensordict.get(self.chunk_key, None)
-        if chunk is None:
-            rows = request.squeeze(-1).nonzero().flatten().tolist()
-            raise KeyError(
-                f"{self.chunk_key!r} is missing at a request step (request is true for env "
-                f"indices {rows}); the policy must write it where {self.request_key!r} is true"
-            )
-        expected = (*ref.shape[:-2], self.horizon, ref.shape[-1])
-        if tuple(chunk.shape) != expected:
-            raise ValueError(
-                f"{self.chunk_key!r} has shape {tuple(chunk.shape)}, expected {expected} "
-                f"(batch, horizon={self.horizon}, action dim={ref.shape[-1]})"
-            )
-        bad = ~torch.isfinite(chunk).flatten(-2).all(-1) & request.squeeze(-1)
-        if bad.any():
-            where = "" if bad.ndim == 0 else f" at env indices {_indices(bad)}"
-            raise ValueError(f"{self.chunk_key!r} has non-finite values (NaN or inf){where}")
-        return chunk
+    # ---------------------------------------------------------------- responses
+    def receive(self, tensordict: TensorDictBase, chunk: torch.Tensor, delay: torch.Tensor | int,
+                rows: torch.Tensor | None = None) -> TensorDictBase:
+        """Hands the executor the response to the latest request, ``delay`` control steps after that request.
+
+        For responses that arrive on their own time (from a policy server, see
+        :class:`~rapac_rl.remote.RemoteControlLoop`): call it at the step where the response is
+        there, before that step's ``env.step``, with ``delay`` the steps since the request (the
+        request was at ``t``, this is step ``t + delay``), and clear ``"request"`` before every
+        ``env.step`` so that the executor does not look for the chunk itself. The response is
+        then installed exactly as the executor installs its own, with ``delay`` as the request's
+        true delay and ``("pending", "delay")`` as its announced one ``d_hat``: an early one
+        (``delay < d_hat``) is held and installed at step ``t + d_hat``; any other is installed
+        now, with the chunk's entries for the elapsed steps dropped as the alignment requires.
+        At a request step the pending entries are rebuilt from the new queue. With an
+        estimator, ``delay`` becomes the request's measured delay (``("executor", "delay")``),
+        which the estimator reads at the next request.
+
+        Args:
+            tensordict: the root tensordict of the current step (``env.reset()``'s output or
+                the step's ``step_mdp``), updated in place and returned.
+            chunk: ``[*B, H, A]``, the response.
+            delay: ``[*B, 1]`` int64 (or an int for every row), at most ``max_delay``.
+            rows: bool ``[*B, 1]``, the rows the response is for (all by default).
+
+        Examples:
+            >>> import torch
+            >>> from torchrl.envs import GymEnv, TransformedEnv
+            >>> executor = DelayedActionChunk(8, 4, delay=2, alignment="request")
+            >>> env = TransformedEnv(GymEnv("Pendulum-v1"), executor)
+            >>> td = executor.receive(env.reset(), torch.zeros(8, 1), 0)  # the episode's first chunk
+            >>> td["queue", "mask"].sum().item()
+            8
+        """
+        queue_td, state_td, pending_td = (tensordict.get(k) for k in (self.queue_key, self.state_key, self.pending_key))
+        announced = pending_td.get("delay")
+        delay = torch.as_tensor(delay, dtype=torch.int64, device=announced.device).expand_as(announced)
+        if ((delay < 0) | (delay > self.max_delay)).any():
+            raise ValueError(f"delay must lie in [0, max_delay={self.max_delay}], got {delay.flatten().tolist()}")
+        rows = torch.ones_like(tensordict.get(self.request_key)) if rows is None else rows
+        queue, queue_mask = queue_td.get("actions"), queue_td.get("mask")
+        chunk = self._check_chunk(chunk.to(queue.device), rows, queue)
+        if self.estimator is not None:
+            state_td.set("delay", torch.where(rows, delay, state_td.get("delay")))
+        queue, queue_mask, chunk_index = self._schedule(
+            state_td, chunk, rows, delay, announced, queue, queue_mask, state_td.get("chunk_index"), elapsed=delay)
+        queue_td.set("actions", queue)
+        queue_td.set("mask", queue_mask)
+        state_td.set("chunk_index", chunk_index)
+        request = tensordict.get(self.request_key)
+        if request.any():
+            self._expose_pending(pending_td, queue, queue_mask, tensordict.get(self.executed_action_key), request,
+                                 announced)
+        return tensordict
+
+    def _schedule(self, state_td: TensorDictBase, chunk: torch.Tensor, rows: torch.Tensor, true_delay: torch.Tensor,
+                  announced: torch.Tensor, queue: torch.Tensor, queue_mask: torch.Tensor, chunk_index: torch.Tensor,
+                  elapsed: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Installs the response of ``rows`` now, or puts it in flight until its step.
+
+        A response to a request at ``t`` with true delay ``d`` and announced delay ``d_hat``
+        is installed at ``t + max(d, d_hat)``, aligned by :meth:`_offset`. ``elapsed`` is the
+        steps since the request (None: this is the request's step). Returns the queue, its
+        mask and the queue head's chunk index after the rows installed now; the rows whose
+        response is still due go in flight (``state_td``'s ``"inflight"`` and ``"arrival_in"``).
+        """
+        at_request = elapsed is None
+        offset = None if self._offset_is_zero and at_request else self._offset(true_delay, announced)
+        aligned, aligned_mask = self._align(chunk, offset)
+        if at_request:
+            install_in = true_delay if self.estimator is None else torch.maximum(true_delay, announced)
+        else:
+            install_in = torch.maximum(true_delay, announced) - elapsed
+        now = rows if self._synchronous else rows & (install_in == 0)
+        queue = torch.where(now.unsqueeze(-1), aligned, queue)
+        queue_mask = torch.where(now, aligned_mask, queue_mask)
+        chunk_index = torch.where(now, 0 if offset is None else offset, chunk_index)
+        if not self._synchronous:
+            later = rows & (install_in > 0)
+            if later.any():
+                state_td.set("inflight", torch.where(later.unsqueeze(-1), aligned, state_td.get("inflight")))
+                state_td.set("arrival_in", torch.where(later, install_in, state_td.get("arrival_in")))
+        return queue, queue_mask, chunk_index
 
     def _offset(self, true_delay: torch.Tensor, estimate: torch.Tensor) -> torch.Tensor:
         """The index in the chunk of the action that runs when the response is installed.
@@ -302,16 +377,54 @@ class DelayedActionChunk(SeededTransform):
             return (true_delay - estimate).clamp(min=0)
         return torch.maximum(true_delay, estimate)
 
-    def _align(self, chunk: torch.Tensor, offset: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """The queue a response installs (chunk[offset:H]), and its mask."""
-        H = self.horizon
-        steps = torch.arange(H, device=chunk.device)
-        index = (steps + offset).clamp(max=H - 1)
-        aligned = chunk.gather(-2, index.unsqueeze(-1).expand_as(chunk))
-        return aligned, self._inflight_mask(offset)
+    def _align(self, chunk: torch.Tensor, offset: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor]:
+        """The queue a response installs (chunk[offset:H], then its last action), and its mask; None is offset 0."""
+        if offset is None:
+            return chunk, self._constant("all_valid", chunk.shape[:-1], chunk.device)
+        steps = self._constant("steps", (self.horizon,), chunk.device)
+        index = (steps + offset).clamp(max=self.horizon - 1)
+        return chunk.gather(-2, index.unsqueeze(-1).expand_as(chunk)), self._inflight_mask(offset)
 
     def _inflight_mask(self, offset: torch.Tensor) -> torch.Tensor:
-        return torch.arange(self.horizon, device=offset.device) < self.horizon - offset
+        return self._constant("steps", (self.horizon,), offset.device) < self.horizon - offset
+
+    def _constant(self, name: str, shape: tuple[int, ...], device) -> torch.Tensor:
+        """A cached constant: ``"steps"`` (arange(shape[-1])), ``"slots"`` (arange over pending
+        slots), ``"all_valid"`` (True everywhere)."""
+        key = (name, tuple(shape), device)
+        value = self._constants.get(key)
+        if value is None:
+            if name == "all_valid":
+                value = torch.ones(shape, dtype=torch.bool, device=device)
+            else:
+                value = torch.arange(shape[-1], device=device)
+            self._constants[key] = value
+        return value
+
+    # ---------------------------------------------------------------- step
+    def _check_chunk(self, chunk: torch.Tensor, request: torch.Tensor, ref: torch.Tensor) -> torch.Tensor:
+        expected = (*ref.shape[:-2], self.horizon, ref.shape[-1])
+        if tuple(chunk.shape) != expected:
+            raise ValueError(
+                f"{self.chunk_key!r} has shape {tuple(chunk.shape)}, expected {expected} "
+                f"(batch, horizon={self.horizon}, action dim={ref.shape[-1]})"
+            )
+        if not torch.isfinite(chunk).all():
+            bad = ~torch.isfinite(chunk).flatten(-2).all(-1) & request.squeeze(-1)
+            if bad.any():
+                where = "" if bad.ndim == 0 else f" at env indices {_indices(bad)}"
+                raise ValueError(f"{self.chunk_key!r} has non-finite values (NaN or inf){where}")
+        return chunk
+
+    def _read_chunk(self, tensordict: TensorDictBase, request: torch.Tensor, ref: torch.Tensor) -> torch.Tensor:
+        chunk = tensordict.get(self.chunk_key, None)
+        if chunk is None:
+            rows = request.squeeze(-1).nonzero().flatten().tolist()
+            raise KeyError(
+                f"{self.chunk_key!r} is missing at a request step (request is true for env "
+                f"indices {rows}); the policy must write it where {self.request_key!r} is true"
+            )
+        return self._check_chunk(chunk, request, ref)
 
     def _inv_call(self, tensordict: TensorDictBase) -> TensorDictBase:
         # The hot path of every control step: leaves are read and written through their
@@ -320,61 +433,54 @@ class DelayedActionChunk(SeededTransform):
         queue_td = tensordict.get(self.queue_key)
         state_td = tensordict.get(self.state_key)
         request = tensordict.get(self.request_key)
+        announced = pending_td.get("delay")
+        true_delay = announced if self.estimator is None else state_td.get("delay")
         queue, queue_mask = queue_td.get("actions"), queue_td.get("mask")
-        inflight, arrival_in = state_td.get("inflight"), state_td.get("arrival_in")
         chunk_index = state_td.get("chunk_index")
-        delay = pending_td.get("delay")
-        true_delay = delay if self.estimator is None else state_td.get("delay")
-
         if request.any():
             chunk = self._read_chunk(tensordict, request, queue)
-            aligned, aligned_mask = self._align(chunk, self._offset(true_delay, delay))
-            install_in = torch.maximum(true_delay, delay)
-            now = request & (install_in == 0)
-            later = request & (install_in > 0)
-            queue = torch.where(now.unsqueeze(-1), aligned, queue)
-            queue_mask = torch.where(now, aligned_mask, queue_mask)
-            chunk_index = torch.where(now, 0, chunk_index)
-            inflight = torch.where(later.unsqueeze(-1), aligned, inflight)
-            arrival_in = torch.where(later, install_in, arrival_in)
+            queue, queue_mask, chunk_index = self._schedule(state_td, chunk, request, true_delay, announced,
+                                                            queue, queue_mask, chunk_index)
 
         # execute the head (or repeat the last action) and pop it
         has_action = queue_mask[..., :1]
         action = torch.where(has_action, queue[..., 0, :], tensordict.get(self.executed_action_key))
         tensordict.set(self.action_key, action)
         tensordict.set(self.executed_index_key, chunk_index)
-        queue = torch.cat([queue[..., 1:, :], torch.zeros_like(queue[..., :1, :])], -2)
+        queue = torch.nn.functional.pad(queue[..., 1:, :], (0, 0, 0, 1))
         queue_mask = torch.nn.functional.pad(queue_mask[..., 1:], (0, 1))
         chunk_index = chunk_index + has_action
         state_td.set("starved_steps", state_td.get("starved_steps") + ~has_action)
 
         # a response due at the next step replaces the queue before that step executes
-        arrives = arrival_in == 1
-        if arrives.any():
-            offset = self._offset(true_delay, delay)
-            queue = torch.where(arrives.unsqueeze(-1), inflight, queue)
-            queue_mask = torch.where(arrives, self._inflight_mask(offset), queue_mask)
-            chunk_index = torch.where(arrives, offset, chunk_index)
-        state_td.set("arrival_in", (arrival_in - 1).clamp(min=0))
+        if not self._synchronous:
+            arrival_in = state_td.get("arrival_in")
+            if arrival_in.any():
+                arrives = arrival_in == 1
+                if arrives.any():
+                    offset = self._offset(true_delay, announced)
+                    queue = torch.where(arrives.unsqueeze(-1), state_td.get("inflight"), queue)
+                    queue_mask = torch.where(arrives, self._inflight_mask(offset), queue_mask)
+                    chunk_index = torch.where(arrives, offset, chunk_index)
+                state_td.set("arrival_in", (arrival_in - 1).clamp(min=0))
 
         # schedule the next request and expose its pending actions
         step = state_td.get("step") + 1
         next_request = (step % self.execute) == 0
-        if next_request.any():
-            sampled = torch.where(next_request, self._sample_delay(next_request), true_delay)
-            if self.estimator is None:
-                delay = sampled
+        if not self._synchronous and next_request.any():
+            if type(self.delay) is FixedDelay and self.estimator is None:  # no draw: the same delay for all
+                delay = announced.masked_fill(next_request, self.delay.d)
             else:
-                delay = self._estimate(state_td, next_request, step, true_delay, sampled, delay)
-            pending, pending_mask = self._pending(queue, queue_mask, action, delay)
-            pending_td.set("actions", torch.where(next_request.unsqueeze(-1), pending, pending_td.get("actions")))
-            pending_td.set("mask", torch.where(next_request, pending_mask, pending_td.get("mask")))
-            pending_td.set("delay", delay)
+                sampled = torch.where(next_request, self._sample_delay(next_request), true_delay)
+                if self.estimator is None:
+                    delay = sampled
+                else:
+                    delay = self._estimate(state_td, next_request, step, true_delay, sampled, announced)
+            self._expose_pending(pending_td, queue, queue_mask, action, next_request, delay)
 
         tensordict.set(self.request_key, next_request)
         queue_td.set("actions", queue)
         queue_td.set("mask", queue_mask)
-        state_td.set("inflight", inflight)
         state_td.set("step", step)
         state_td.set("chunk_index", chunk_index)
         return tensordict
@@ -407,16 +513,22 @@ class DelayedActionChunk(SeededTransform):
             )
         return delay.masked_scatter(requests, sampled)
 
+    def _expose_pending(self, pending_td, queue, queue_mask, action, rows, delay) -> None:
+        """Sets the pending entries of ``rows`` for a request of ``delay`` steps from this queue."""
+        pending, pending_mask = self._pending(queue, queue_mask, action, delay)
+        pending_td.set("actions", torch.where(rows.unsqueeze(-1), pending, pending_td.get("actions")))
+        pending_td.set("mask", torch.where(rows, pending_mask, pending_td.get("mask")))
+        pending_td.set("delay", delay)
+
     def _pending(self, queue, queue_mask, action, delay):
         """The first ``d`` actions to execute: the queue head, then its last action repeated."""
-        D = self.max_delay
-        slots = torch.arange(D, device=queue.device)
+        slots = self._constant("slots", (self.max_delay,), queue.device)
         length = queue_mask.sum(-1, keepdim=True)
-        last_queued = queue.gather(-2, (length - 1).clamp(min=0).unsqueeze(-1).expand_as(queue[..., :1, :]))
-        fill = torch.where((length > 0).unsqueeze(-1), last_queued, action.unsqueeze(-2))
-        head = torch.where((slots < length).unsqueeze(-1), queue[..., :D, :], fill)
+        index = torch.minimum(slots, length - 1).clamp(min=0)
+        head = queue.gather(-2, index.unsqueeze(-1).expand(*index.shape, queue.shape[-1]))
+        head = torch.where((length > 0).unsqueeze(-1), head, action.unsqueeze(-2))
         mask = slots < delay
-        return torch.where(mask.unsqueeze(-1), head, torch.zeros_like(head)), mask
+        return torch.where(mask.unsqueeze(-1), head, 0.0), mask
 
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
         for key in (self.request_key, self.pending_key, self.queue_key, self.state_key):

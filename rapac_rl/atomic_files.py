@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import tempfile
 from collections.abc import Iterator
@@ -39,3 +40,17 @@ def atomic_write(path: str | Path) -> Iterator[Path]:
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
+
+
+def write_json_atomic(path: str | Path, data) -> None:
+    """Writes ``data`` as JSON (indent 1) so that a crash leaves either the old or the new file.
+
+    Example:
+        >>> import tempfile, pathlib
+        >>> target = pathlib.Path(tempfile.mkdtemp()) / "out.json"
+        >>> write_json_atomic(target, {"a": [1, 2]})
+        >>> json.loads(target.read_text())
+        {'a': [1, 2]}
+    """
+    with atomic_write(path) as tmp:
+        tmp.write_text(json.dumps(data, indent=1))

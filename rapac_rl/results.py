@@ -13,13 +13,8 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-from rapac_rl.atomic_files import atomic_write
-
-
-def write_json_atomic(path: Path, data) -> None:
-    """Writes ``data`` as JSON so that a crash leaves either the old or the new file."""
-    with atomic_write(path) as tmp:
-        tmp.write_text(json.dumps(data, indent=1))
+from rapac_rl.atomic_files import atomic_write, write_json_atomic
+from rapac_rl.extras import extra_required
 
 
 PROTOCOL = 2
@@ -229,9 +224,9 @@ MARKERS = "osD^vP*X"
 
 def plot_success_vs_delay(summary: dict, path: Path, title: str, labels: dict[str, str] | None = None) -> None:
     """Writes :func:`draw_success_vs_delay`'s figure to ``path`` (atomically)."""
+    fig = draw_success_vs_delay(summary, title, labels)
     import matplotlib.pyplot as plt
 
-    fig = draw_success_vs_delay(summary, title, labels)
     with atomic_write(path) as tmp:
         fig.savefig(tmp)
     plt.close(fig)
@@ -247,7 +242,8 @@ def draw_success_vs_delay(summary: dict, title: str, labels: dict[str, str] | No
     Args:
         labels: method id -> the name to show, in the order to show them (default: the ids, sorted).
     """
-    import matplotlib
+    with extra_required("plot"):
+        import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

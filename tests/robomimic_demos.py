@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rapac_rl.envs.robomimic.writer import DemoWriter
+from rapac_rl.data.robomimic_hdf5 import DemoWriter
 
 SIZES = {"object": 14, "robot0_eef_pos": 3, "robot0_eef_quat": 4, "robot0_gripper_qpos": 2}
 OBS_DIM, ACTION_DIM = sum(SIZES.values()), 7

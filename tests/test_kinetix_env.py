@@ -1,4 +1,4 @@
-"""Tests of the pymunk Kinetix levels: scenes, physics, the batched torchrl env, gym."""
+"""Tests of the pymunk Kinetix levels: scenes, physics, the batched torchrl env (gymnasium: test_kinetix_gym.py)."""
 
 from __future__ import annotations
 
@@ -14,8 +14,7 @@ import torch
 from torchrl.envs.utils import check_env_specs
 
 from rapac_rl.envs import list_envs, make_env
-from rapac_rl.envs.kinetix import (LEVELS, Role, SceneBatch, load_scene, make_kinetix_env,
-                                   register_gym_envs, render_scene)
+from rapac_rl.envs.kinetix import LEVELS, Role, SceneBatch, load_scene, make_kinetix_env, render_scene
 from rapac_rl.envs.kinetix.batch import body_poses, pivot_gaps
 from rapac_rl.envs.kinetix.importer import import_kinetix_level
 from rapac_rl.envs.kinetix.scene import Scene, components
@@ -281,19 +280,6 @@ def test_scene_json_round_trip():
     for level in LEVELS:
         scene = load_scene(level)
         assert Scene.from_dict(json.loads(scene.to_json())) == scene
-
-
-def test_gym_env():
-    import gymnasium as gym
-
-    ids = register_gym_envs()
-    assert len(ids) == 12
-    env = gym.make("rapac_rl/Kinetix-catcher_v3-v0")
-    obs, info = env.reset(seed=0)
-    assert env.observation_space.contains(obs)
-    obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
-    assert obs.dtype == np.float32 and "success" in info
-    assert env.render().shape == (200, 200, 3)
 
 
 def test_render():

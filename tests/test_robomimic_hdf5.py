@@ -9,8 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-from rapac_rl.data.robomimic_hdf5 import default_obs_keys, load_robomimic_hdf5
-from rapac_rl.envs.robomimic.writer import DemoWriter
+from rapac_rl.data.robomimic_hdf5 import DemoWriter, default_obs_keys, load_robomimic_hdf5
 
 SIZES = {"object": 14, "robot0_eef_pos": 3, "robot0_eef_quat": 4, "robot0_gripper_qpos": 2}
 ENV_ARGS = {"env_name": "PickPlaceCan", "type": 1, "env_kwargs": {}}

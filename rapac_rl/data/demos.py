@@ -41,7 +41,7 @@ import numpy as np
 import torch
 from tensordict import TensorDict
 
-from rapac_rl.results import write_json_atomic
+from rapac_rl.atomic_files import write_json_atomic
 
 METADATA = "metadata.json"
 CHUNKS = "chunks"

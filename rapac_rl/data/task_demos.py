@@ -15,14 +15,15 @@ from pathlib import Path
 import torch
 from tensordict import TensorDict
 
+from rapac_rl.data.robomimic_low_dim import task_of_env
+
 HDF5_SUFFIXES = (".hdf5", ".h5")
 
 
 def robomimic_task(env_name: str) -> str | None:
     """``"robomimic/<task>"`` for a robosuite env name (``"PickPlaceCan"`` -> ``"robomimic/can"``), or None."""
-    from rapac_rl.envs.robomimic.tasks import TASK_SPECS
-
-    return next((f"robomimic/{task}" for task, spec in TASK_SPECS.items() if spec.env_name == env_name), None)
+    task = task_of_env(env_name)
+    return None if task is None else f"robomimic/{task}"
 
 
 def load_task_demos(path: str | Path, filter_key: str | None = None) -> tuple[TensorDict, str | None]:
@@ -34,7 +35,7 @@ def load_task_demos(path: str | Path, filter_key: str | None = None) -> tuple[Te
 
     Examples:
         >>> import tempfile, numpy as np
-        >>> from rapac_rl.envs.robomimic.writer import DemoWriter
+        >>> from rapac_rl.data.robomimic_hdf5 import DemoWriter
         >>> path = tempfile.mkdtemp() + "/can.hdf5"
         >>> obs = {"object": np.zeros((3, 14)), "robot0_eef_pos": np.zeros((3, 3)),
         ...        "robot0_eef_quat": np.zeros((3, 4)), "robot0_gripper_qpos": np.zeros((3, 2))}

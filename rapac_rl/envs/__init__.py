@@ -1,13 +1,17 @@
 """Environment factories: ``make_env("<family>/<task>")`` returns a torchrl env.
 
 Families are imported lazily so that listing or building one family never pays for the
-simulators of another (robosuite, pymunk).
+simulators of another (robosuite, pymunk); a family whose optional extra is not installed
+says which one to install (``pip install 'rapac-rl[kinetix]'``). Importing this package
+registers the Kinetix levels with gymnasium (``gym.make("rapac_rl/Kinetix-<level>-v0")``).
 """
 
 from __future__ import annotations
 
 import importlib
 from typing import TYPE_CHECKING
+
+from rapac_rl.envs.kinetix import register_gym_envs
 
 if TYPE_CHECKING:
     from torchrl.envs import EnvBase
@@ -45,5 +49,7 @@ def list_envs() -> list[str]:
         names += [f"{family}/{task}" for task in getattr(module, tasks_attr)]
     return names
 
+
+register_gym_envs()
 
 __all__ = ["make_env", "list_envs"]

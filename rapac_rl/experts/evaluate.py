@@ -21,7 +21,8 @@ import time
 from pathlib import Path
 
 from rapac_rl.arguments import non_negative_int, positive_int
-from rapac_rl.results import standard_error, write_json_atomic
+from rapac_rl.atomic_files import write_json_atomic
+from rapac_rl.results import standard_error
 
 # (delay d, request interval s, planner knows its committed actions)
 MODES: dict[str, tuple[int, int, bool]] = {

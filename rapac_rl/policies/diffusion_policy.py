@@ -14,6 +14,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+from rapac_rl.extras import extra_required
 from rapac_rl.policies.dit import DIT_LINEARS, DiffusionTransformer, DiTConfig
 from rapac_rl.policies.generator_actor import GeneratorActor
 from rapac_rl.policies.normalizer import Normalizer
@@ -48,7 +49,8 @@ class NoiseSchedule:
 
     def scheduler(self, sampler: str):
         """A fresh diffusers scheduler of kind ``sampler`` (``"ddpm"`` or ``"ddim"``) for this process."""
-        from diffusers import DDIMScheduler, DDPMScheduler
+        with extra_required("robomimic"):
+            from diffusers import DDIMScheduler, DDPMScheduler
 
         cls = DDPMScheduler if sampler == "ddpm" else DDIMScheduler
         return cls(num_train_timesteps=self.train_steps, beta_schedule=self.beta_schedule,

@@ -6,6 +6,8 @@ without loading torch.
 
 import importlib
 
+from rapac_rl.extras import extra_required
+
 _NAMES = {
     "PolicyClient": "client", "Reply": "client", "ServerError": "client",
     "PolicyServer": "server", "actor_metadata": "server",
@@ -19,4 +21,5 @@ __all__ = sorted(_NAMES)
 def __getattr__(name: str):
     if name not in _NAMES:
         raise AttributeError(f"module 'rapac_rl.remote' has no attribute {name!r}")
-    return getattr(importlib.import_module(f"rapac_rl.remote.{_NAMES[name]}"), name)
+    with extra_required("remote"):
+        return getattr(importlib.import_module(f"rapac_rl.remote.{_NAMES[name]}"), name)

@@ -13,6 +13,7 @@ Example:
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import NamedTuple
 
 import numpy as np
 import torch
@@ -32,6 +33,17 @@ DENSE_SCALE = 1.0 / (6.0 * MAX_STEPS)  # per-step shaping: -distance(green, blue
 
 
 _ACTION_LOW = np.array([-1.0, -1.0, -1.0, -1.0, 0.0, 0.0])
+
+
+class ControlStep(NamedTuple):
+    """One control step of every copy, as numpy arrays ``[N, ...]``."""
+
+    observation: np.ndarray  #: float32 [N, O]
+    applied_action: np.ndarray  #: float32 [N, 6]: the action after noise and clipping
+    reward: np.ndarray  #: float64 [N]
+    terminated: np.ndarray  #: bool [N]: green touched red or blue
+    truncated: np.ndarray  #: bool [N]: the step limit was reached first
+    success: np.ndarray  #: bool [N]: green touched blue
 
 
 def execute_action(action: np.ndarray) -> np.ndarray:
@@ -114,24 +126,42 @@ class KinetixEnv(EnvBase):
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
         mask = None if tensordict is None else tensordict.get("_reset", None)
-        if mask is None:
-            ids = np.arange(self.batch_size[0])
-        else:
-            ids = np.flatnonzero(mask.reshape(-1).cpu().numpy())
-        self.sim.reset(ids)
-        self._steps[ids] = 0
+        ids = None if mask is None else np.flatnonzero(mask.reshape(-1).cpu().numpy())
         n = self.batch_size[0]
         false = torch.zeros(n, 1, dtype=torch.bool)
         return self._output(
-            observation=self.observe(self.sim.get_state()),
+            observation=self.reset_copies(ids),
             applied_action=np.zeros((n, ACTION_DIM), dtype=np.float32),
             success=false, done=false, terminated=false.clone(), truncated=false.clone(),
         )
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        action = tensordict.get("action").detach().cpu().numpy().astype(np.float64)
+        out = self.step_copies(tensordict.get("action").detach().cpu().numpy(), self._rng)
+
+        def flags(x: np.ndarray) -> torch.Tensor:
+            return torch.from_numpy(x).reshape(-1, 1)
+
+        return self._output(
+            observation=out.observation,
+            applied_action=out.applied_action,
+            reward=torch.from_numpy(out.reward.astype(np.float32)).reshape(-1, 1),
+            success=flags(out.success), done=flags(out.terminated | out.truncated),
+            terminated=flags(out.terminated), truncated=flags(out.truncated),
+        )
+
+    # -- the control step on arrays (this env's hooks and the gymnasium view share it) ----
+    def reset_copies(self, env_ids: Sequence[int] | None = None) -> np.ndarray:
+        """Restarts the chosen copies (all by default); returns every copy's observation [N, O]."""
+        ids = np.arange(self.batch_size[0]) if env_ids is None else np.asarray(env_ids, dtype=np.int64)
+        self.sim.reset(ids)
+        self._steps[ids] = 0
+        return self.observe(self.sim.get_state())
+
+    def step_copies(self, action: np.ndarray, noise_generator: np.random.Generator) -> ControlStep:
+        """One control step of every copy with ``action`` [N, 6]: noise from ``noise_generator``, clipping, physics, reward."""
+        action = np.array(action, dtype=np.float64).reshape(self.batch_size[0], ACTION_DIM)
         if self.action_noise:
-            action += self._rng.normal(0.0, self.action_noise, size=action.shape)
+            action += noise_generator.normal(0.0, self.action_noise, size=action.shape)
         execute_action(action)
         reward = self.sim.step(action)
         self._steps += 1
@@ -141,16 +171,7 @@ class KinetixEnv(EnvBase):
         truncated = (self._steps >= self.max_steps) & ~terminated
         if self.dense_reward:
             reward = reward - np.where(success, 0.0, self._distance(state) * DENSE_SCALE)
-        def flags(x: np.ndarray) -> torch.Tensor:
-            return torch.from_numpy(x).reshape(-1, 1)
-
-        return self._output(
-            observation=self.observe(state),
-            applied_action=action.astype(np.float32),
-            reward=torch.from_numpy(reward.astype(np.float32)).reshape(-1, 1),
-            success=flags(success), done=flags(terminated | truncated),
-            terminated=flags(terminated), truncated=flags(truncated),
-        )
+        return ControlStep(self.observe(state), action.astype(np.float32), reward, terminated, truncated, success)
 
     def _output(self, observation: np.ndarray, applied_action: np.ndarray, **entries) -> TensorDict:
         entries["observation"] = torch.from_numpy(observation)

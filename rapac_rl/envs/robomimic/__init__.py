@@ -3,7 +3,8 @@
 ``rapac_rl.envs.make_env("robomimic/<task>")`` calls :func:`make_robomimic_env`. One copy
 is a :class:`RobomimicEnv`; several copies run in worker processes (torchrl
 ``ParallelEnv``, one robosuite sim per process) or, with ``parallel=False``, in this
-process one after the other (``SerialEnv``). See ``docs/robomimic.md``.
+process one after the other (``SerialEnv``). robosuite and MuJoCo are the optional extra
+``[robomimic]``. See ``docs/robomimic.md``.
 
 Example:
     >>> from rapac_rl.envs import make_env
@@ -19,6 +20,8 @@ import functools
 import importlib
 from typing import TYPE_CHECKING, Any
 
+from rapac_rl.extras import extra_required
+
 from .tasks import TASK_SPECS, TASKS, TaskSpec
 
 if TYPE_CHECKING:
@@ -31,7 +34,8 @@ def __getattr__(name: str):
     """Imports robosuite only when an env is built (keeps the CLIs' ``--help`` fast)."""
     if name != "RobomimicEnv":
         raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    return importlib.import_module(".env", __name__).RobomimicEnv
+    with extra_required("robomimic"):
+        return importlib.import_module(".env", __name__).RobomimicEnv
 
 
 def make_robomimic_env(task: str, num_envs: int = 1, seed: int | None = None,
@@ -55,10 +59,11 @@ def make_robomimic_env(task: str, num_envs: int = 1, seed: int | None = None,
 
     from rapac_rl.transforms import ActionNoise
 
-    from .env import RobomimicEnv
-
     if task not in TASK_SPECS:
         raise ValueError(f"unknown RoboMimic task {task!r}; expected one of {TASKS}")
+    with extra_required("robomimic"):
+        from .env import RobomimicEnv
+
     if num_envs == 1:
         env: EnvBase = RobomimicEnv(task, seed=seed, **kwargs)
     else:

@@ -31,8 +31,18 @@ import h5py
 import numpy as np
 
 from rapac_rl.atomic_files import atomic_write
+from rapac_rl.data.robomimic_hdf5 import DemoWriter, demo_index
 
-from .writer import DemoWriter
+
+def episode_steps(rollout, obs_keys: list[str]) -> dict:
+    """The :class:`~rapac_rl.data.robomimic_hdf5.DemoWriter` arrays of a ``return_state`` rollout ``[T]`` of a RobomimicEnv."""
+    return dict(
+        obs={key: rollout[key].numpy() for key in obs_keys},
+        next_obs={key: rollout["next", key].numpy() for key in obs_keys},
+        actions=rollout["action"].numpy().astype("float64"),
+        rewards=rollout["next", "reward"][..., 0].numpy().astype("float64"),
+        states=rollout["sim_state"].numpy(),
+    )
 
 
 def state_digest(states: np.ndarray) -> str:
@@ -42,8 +52,6 @@ def state_digest(states: np.ndarray) -> str:
 
 def save_action_record(hdf5: str | Path, path: str | Path) -> Path:
     """Writes the action record of the recorder's HDF5 file ``hdf5`` to ``path`` (atomically); returns it."""
-    from .writer import demo_index
-
     with h5py.File(hdf5, "r") as f:
         data = f["data"]
         if "seed" not in data.attrs or "task" not in data.attrs:
@@ -100,8 +108,6 @@ def _replay(demo: dict[str, Any]) -> tuple[dict, str, bool]:
     """One demo replayed in this worker's env: the writer's arrays, the MuJoCo XML and the final success."""
     import torch
     from torchrl.envs.utils import step_mdp
-
-    from .record import episode_steps
 
     env = _worker_env
     env.set_seed(demo["seed"])

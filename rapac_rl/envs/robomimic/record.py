@@ -3,7 +3,7 @@
 Episode ``k`` (counting kept and dropped ones) is seeded with ``seed + k``; the file keeps
 the next ``k`` in ``data.attrs["next_episode"]``, so rerunning the same command appends
 the missing demos after an interruption. Only successful episodes are kept unless
-``--keep-failures`` is given. See :mod:`rapac_rl.envs.robomimic.writer` for the layout.
+``--keep-failures`` is given. See :mod:`rapac_rl.data.robomimic_hdf5` for the layout.
 ``--save-record`` also writes the file's action record (each demo's seed and actions,
 :mod:`rapac_rl.envs.robomimic.action_record`), and ``--from-record`` rebuilds the file
 from one by replaying it, bit for bit, instead of running the expert.
@@ -18,17 +18,6 @@ import argparse
 from pathlib import Path
 
 
-def episode_steps(rollout, obs_keys: list[str]) -> dict:
-    """The writer's arrays from a ``return_state`` rollout ``[T]`` of a RobomimicEnv."""
-    return dict(
-        obs={key: rollout[key].numpy() for key in obs_keys},
-        next_obs={key: rollout["next", key].numpy() for key in obs_keys},
-        actions=rollout["action"].numpy().astype("float64"),
-        rewards=rollout["next", "reward"][..., 0].numpy().astype("float64"),
-        states=rollout["sim_state"].numpy(),
-    )
-
-
 def record(task: str, episodes: int, out: str | Path, seed: int = 0,
            keep_failures: bool = False, max_attempts: int | None = None,
            progress: bool = True) -> int:
@@ -39,8 +28,8 @@ def record(task: str, episodes: int, out: str | Path, seed: int = 0,
     import torch
 
     from rapac_rl.envs.robomimic import RobomimicEnv
-    from rapac_rl.envs.robomimic.action_record import write_run_attrs
-    from rapac_rl.envs.robomimic.writer import DemoWriter
+    from rapac_rl.data.robomimic_hdf5 import DemoWriter
+    from rapac_rl.envs.robomimic.action_record import episode_steps, write_run_attrs
     from rapac_rl.experts.robomimic import make_expert, run_episode
     from rapac_rl.progress import progress_bar
 

@@ -10,15 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-# robomimic's low-dim key sizes; "object" is robosuite's "object-state".
-_ROBOT_KEYS = {"eef_pos": 3, "eef_quat": 4, "gripper_qpos": 2}
-
-
-def _keys(object_dim: int, robots: int) -> tuple[tuple[str, int], ...]:
-    keys = [("object", object_dim)]
-    for r in range(robots):
-        keys += [(f"robot{r}_{name}", size) for name, size in _ROBOT_KEYS.items()]
-    return tuple(keys)
+from rapac_rl.data.robomimic_low_dim import LOW_DIM
 
 
 @dataclass(frozen=True)
@@ -26,8 +18,8 @@ class TaskSpec:
     """One task: ``env_name`` and ``robots`` go to ``robosuite.make``.
 
     ``obs_keys`` are (key, size) pairs in the order they are concatenated into
-    ``"observation"``: robomimic's low-dim keys as Diffusion Policy's robomimic configs list
-    them (``object`` first, then each robot's eef position, eef quaternion, gripper qpos).
+    ``"observation"``: robomimic's low-dim keys of the task
+    (:data:`rapac_rl.data.robomimic_low_dim.LOW_DIM`, which the HDF5 reader uses too).
     ``world_frame`` makes each arm's delta action world-framed (Transport).
     """
 
@@ -46,10 +38,14 @@ class TaskSpec:
         return 7 * len(self.robots)
 
 
+def _spec(task: str, horizon: int, world_frame: bool = False) -> TaskSpec:
+    layout = LOW_DIM[task]
+    return TaskSpec(layout.env_name, ("Panda",) * layout.robots, horizon, layout.obs_keys, world_frame)
+
+
 TASK_SPECS: dict[str, TaskSpec] = {
-    "can": TaskSpec("PickPlaceCan", ("Panda",), 400, _keys(14, 1)),
-    "square": TaskSpec("NutAssemblySquare", ("Panda",), 400, _keys(14, 1)),
-    "transport": TaskSpec("TwoArmTransport", ("Panda", "Panda"), 700, _keys(41, 2),
-                          world_frame=True),
+    "can": _spec("can", 400),
+    "square": _spec("square", 400),
+    "transport": _spec("transport", 700, world_frame=True),
 }
 TASKS: tuple[str, ...] = tuple(TASK_SPECS)

@@ -15,7 +15,8 @@ import json
 from collections import Counter
 from pathlib import Path
 
-from rapac_rl.results import standard_error, write_json_atomic
+from rapac_rl.atomic_files import write_json_atomic
+from rapac_rl.results import standard_error
 
 
 def summarise(records: list[dict]) -> dict:

@@ -70,25 +70,54 @@ def test_stale_execution_replans_every_interval():
         run_episode(env, expert, seed=0, delay=5, interval=4)
 
 
+def numbered_planner(expert, horizon: int = 16):
+    """Replaces ``expert.plan`` by chunks k = 0, 1, ... with entry 4 = 0.1 (k + 1) + 0.01 * index; returns the calls."""
+    calls = []
+
+    def plan(*args, **kwargs):
+        chunk = np.zeros((horizon, 6))
+        chunk[:, 4] = 0.1 * (len(calls) + 1) + 0.01 * np.arange(horizon)
+        calls.append(kwargs)
+        return chunk
+
+    expert.plan = plan
+    return calls
+
+
 def test_open_loop_mode_runs_each_plan_from_its_start():
     from rapac_rl.experts.evaluate import MODES
 
     env, expert = small_expert("cartpole_thrust", samples=8, horizon=16)
-    plans = []
-
-    def numbered_plan(*args, **kwargs):
-        chunk = np.zeros((16, 6))
-        chunk[:, 4] = 0.1 * (len(plans) + 1) + 0.01 * np.arange(16)
-        plans.append(kwargs.get("shift"))
-        return chunk
-
-    expert.plan = numbered_plan
+    calls = numbered_planner(expert)
     delay, interval, committed = MODES["open4"]
     episode = run_episode(env, expert, seed=0, delay=delay, interval=interval,
                           committed=committed, record=True, max_steps=12)
-    assert plans == [0, 4, 4]
+    assert [c["shift"] for c in calls] == [0, 4, 4]
     expected = [0.1 * (t // 4 + 1) + 0.01 * (t % 4) for t in range(12)]
     np.testing.assert_allclose(episode.records["planned_action"][:, 4], expected, rtol=1e-6)
+
+
+@pytest.mark.parametrize("delay", [2, 4])
+def test_stale_mode_installs_every_chunk_at_its_arrival(delay):
+    # the chunk requested at t = 4k runs its entries delay.. from t = 4k + delay on (request
+    # alignment); the loop before the executor never installed one when delay == interval
+    env, expert = small_expert("cartpole_thrust", samples=8, horizon=16)
+    calls = numbered_planner(expert)
+    episode = run_episode(env, expert, seed=0, delay=delay, interval=4, record=True, max_steps=20)
+    chunk = [0 if t < 4 + delay else (t - delay) // 4 for t in range(20)]  # the plan each step runs
+    expected = [0.1 * (k + 1) + 0.01 * (t if k == 0 else delay + (t - delay) % 4) for t, k in enumerate(chunk)]
+    np.testing.assert_allclose(episode.records["planned_action"][:, 4], expected, rtol=1e-6)
+    assert len(calls) == 5 and all(c["committed"] is None for c in calls)
+
+
+def test_a_delay_aware_planner_is_told_the_actions_that_run_while_its_chunk_is_in_flight():
+    env, expert = small_expert("cartpole_thrust", samples=8, horizon=16)
+    calls = numbered_planner(expert)
+    episode = run_episode(env, expert, seed=0, delay=3, interval=4, committed=True, record=True, max_steps=16)
+    planned = episode.records["planned_action"]
+    assert calls[0]["committed"] is None  # the first request is served at once
+    for k, call in enumerate(calls[1:], start=1):
+        np.testing.assert_array_equal(call["committed"], planned[4 * k:4 * k + 3])
 
 
 def test_markdown_table_reports_rate_error_and_count():
@@ -130,3 +159,22 @@ def test_via_routes_the_distance_over_an_obstacle():
     # off by default, and then absent from the recorded config (older records stay equal)
     assert "via" not in ExpertConfig().to_dict()["cost"]
     assert ExpertConfig(cost=CostConfig(via=(3.0, 2.0))).to_dict()["cost"]["via"] == [3.0, 2.0]
+
+
+def test_stale_episodes_of_the_loop_before_the_executor_are_not_continued(tmp_path):
+    import json
+
+    from rapac_rl.experts.evaluate import evaluate, parse_args
+
+    old = {"success": [False, True], "steps": [40, 44], "seconds": [1.0, 1.0]}  # no "timeline": the old loop
+    config = expert_config("cartpole_thrust").to_dict()
+    (tmp_path / "results.json").write_text(json.dumps(
+        {"cartpole_thrust": {"config": config, "modes": {"stale4": dict(old), "free": dict(old)}}}))
+
+    def run(mode: str, episodes: int) -> dict:
+        return evaluate(parse_args(["--levels", "cartpole_thrust", "--modes", mode, "--episodes", str(episodes),
+                                    "--out", str(tmp_path)]))
+
+    with pytest.raises(SystemExit, match="cartpole_thrust's stale4 episodes of timeline 1"):
+        run("stale4", 3)
+    assert run("stale4", 2)["cartpole_thrust"]["modes"]["stale4"] == old  # nothing to add: kept as it is

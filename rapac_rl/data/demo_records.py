@@ -67,7 +67,9 @@ def record_metadata(meta: dict) -> dict:
 
 class RecordedActions:
     """Stands in for the planner in :func:`rapac_rl.experts.run_episode`: serves one
-    recorded episode's planned actions in order (delay 0, a plan every step)."""
+    recorded episode's planned actions in order (delay 0, a plan every step, so a chunk of one)."""
+
+    horizon = 1
 
     def __init__(self, actions: np.ndarray) -> None:
         self.actions, self.t = actions, 0

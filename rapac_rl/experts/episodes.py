@@ -1,9 +1,11 @@
-"""One episode of a Kinetix env driven by the MPPI expert, delay-free or on stale states.
+"""One episode of a Kinetix env driven by a planner (the MPPI expert), delay-free or on stale states.
 
-The execution follows the project's timeline (docs/DESIGN): requests at t = 0, s, 2s, ...;
-the first is served at once; a later one plans from the state at its request time t, and
-its chunk replaces the action queue at t + d, dropping the d entries that elapsed
-(request alignment, as a naive delayed policy would). Delay 0 with interval 1 is plain
+The timeline is the executor's: the env runs inside a
+:class:`~rapac_rl.transforms.DelayedActionChunk` with ``execute = interval`` and a fixed
+``delay``, request alignment (as a naive delayed policy), and the planner's horizon as the
+chunk length. Requests come at t = 0, s, 2s, ...; the first is served at once; a later one
+plans from the state at its request time t, and its chunk replaces the action queue at
+t + d, dropping the d entries that elapsed. Delay 0 with interval 1 is plain
 receding-horizon control (re-plan every step, execute the first action).
 
 Example:
@@ -19,14 +21,27 @@ Example:
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 import torch
-from tensordict import TensorDict
+from tensordict import TensorDictBase
+from torchrl.envs import TransformedEnv
 
 from rapac_rl.envs.kinetix import KinetixEnv
+from rapac_rl.transforms import DelayedActionChunk
 
-from .mppi import MPPIExpert
+
+class Planner(Protocol):
+    """What :func:`run_episode` drives: :class:`~rapac_rl.experts.MPPIExpert`, or a record's replay
+    (:class:`~rapac_rl.data.demo_records.RecordedActions`)."""
+
+    horizon: int  #: the length of the chunks it plans
+    rng: np.random.Generator
+
+    def reset(self) -> None: ...
+
+    def plan(self, env_index: int = 0, shift: int = 0, committed: np.ndarray | None = None) -> np.ndarray: ...
 
 
 def episode_seed(seed: int, episode: int) -> int:
@@ -43,7 +58,30 @@ class Episode:
     records: dict[str, np.ndarray] = field(default_factory=dict)
 
 
-def run_episode(env: KinetixEnv, expert: MPPIExpert, seed: int, delay: int = 0,
+class PlannerPolicy:
+    """The executor's policy for a planner on copy 0: a chunk of ``horizon`` actions at every request.
+
+    The planner plans from the env's state at the request; its warm start shifts by the
+    steps since its last plan (0 at an episode's first request, ``interval`` after), and
+    with ``committed`` it is told the executor's pending actions, the ones that will run
+    while its chunk is in flight.
+    """
+
+    def __init__(self, planner: Planner, interval: int, committed: bool = False) -> None:
+        self.planner, self.interval, self.committed = planner, interval, committed
+
+    def __call__(self, td: TensorDictBase) -> TensorDictBase:
+        if not td["request"].any():
+            return td
+        shift = 0 if int(td["executor", "step"]) == 0 else self.interval
+        delay = int(td["pending", "delay"])
+        pending = td["pending", "actions"][0, :delay].numpy().astype(np.float64) if self.committed and delay else None
+        chunk = np.asarray(self.planner.plan(0, shift=shift, committed=pending))[:self.planner.horizon]
+        chunk = np.concatenate([chunk, np.repeat(chunk[-1:], self.planner.horizon - len(chunk), axis=0)])
+        return td.set("action_chunk", torch.as_tensor(chunk, dtype=torch.float32)[None])
+
+
+def run_episode(env: KinetixEnv, expert: Planner, seed: int, delay: int = 0,
                 interval: int = 1, committed: bool = False, record: bool = False,
                 max_steps: int | None = None) -> Episode:
     """Resets copy 0 of ``env`` (a one-copy env) and runs the expert to the episode's end.
@@ -54,49 +92,31 @@ def run_episode(env: KinetixEnv, expert: MPPIExpert, seed: int, delay: int = 0,
         seed: the episode's seed (see :func:`episode_seed`).
         delay: d, control steps between a request and its chunk's arrival.
         interval: s, control steps between requests (``delay <= interval``).
-        committed: the planner knows the d queued actions that will run first (a
+        committed: the planner knows the d pending actions that will run first (a
             delay-aware expert) instead of planning as if its chunk started at once.
         record: keep per step the observation, the executed action (``action``: the
             env's ``applied_action``, after noise and clipping), the planner's
-            ``planned_action``, reward, done and success.
+            ``planned_action`` (the executor's ``executed_action``), reward, done and success.
         max_steps: stop earlier than the env's own limit.
     """
     if not 0 <= delay <= interval:
         raise ValueError(f"need 0 <= delay <= interval, got delay={delay}, interval={interval}")
+    executor = DelayedActionChunk(expert.horizon, interval, delay=delay, alignment="request")
+    delayed = TransformedEnv(env, executor)
     env.set_seed(seed)
     expert.rng = np.random.default_rng(seed)
     expert.reset()
-    td = env.reset()
-    queue = expert.plan(0, shift=0)
-    incoming, arrival = None, -1
-    rows: dict[str, list] = {k: [] for k in ("observation", "action", "planned_action", "reward",
-                                            "done", "success")}
     limit = env.max_steps if max_steps is None else min(max_steps, env.max_steps)
-    success, t = False, 0
-    while t < limit:
-        if t > 0 and t % interval == 0:
-            chunk = expert.plan(0, shift=interval, committed=queue[:delay] if committed else None)
-            incoming, arrival = chunk[delay:], t + delay
-        if t == arrival:
-            queue = incoming
-        action, queue = queue[0], queue[1:] if len(queue) > 1 else queue
-        td["action"] = torch.as_tensor(action, dtype=torch.float32).reshape(1, -1)
-        nxt = env.step(td)["next"]
-        done = bool(nxt["done"])
-        success = bool(nxt["success"])
-        if record:
-            rows["observation"].append(td["observation"][0].numpy())
-            rows["action"].append(nxt["applied_action"][0].numpy())
-            rows["planned_action"].append(action.astype(np.float32))
-            rows["reward"].append(float(nxt["reward"]))
-            rows["done"].append(done)
-            rows["success"].append(success)
-        t += 1
-        if done:
-            break
-        td = TensorDict({"observation": nxt["observation"]}, batch_size=env.batch_size)
-    records = {k: np.asarray(v) for k, v in rows.items()} if record else {}
-    return Episode(success=success, steps=t, records=records)
+    rollout = delayed.rollout(limit, PlannerPolicy(expert, interval, committed))[0]
+    nxt = rollout["next"]
+    success = bool(nxt["success"][-1])
+    records = {}
+    if record:
+        records = {"observation": rollout["observation"].numpy(), "action": nxt["applied_action"].numpy(),
+                   "planned_action": nxt["executed_action"].numpy(),
+                   "reward": nxt["reward"][:, 0].numpy().astype(np.float64),
+                   "done": nxt["done"][:, 0].numpy(), "success": nxt["success"][:, 0].numpy()}
+    return Episode(success=success, steps=len(rollout), records=records)
 
 
-__all__ = ["Episode", "run_episode", "episode_seed"]
+__all__ = ["Episode", "Planner", "PlannerPolicy", "run_episode", "episode_seed"]

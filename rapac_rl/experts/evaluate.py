@@ -31,6 +31,12 @@ MODES: dict[str, tuple[int, int, bool]] = {
     "stale4": (4, 4, False),
     "stale4_aware": (4, 4, True),
 }
+#: The version of run_episode's timeline, kept with each mode's episodes (``"timeline"``). 1 (no
+#: entry): the loop before the executor drove the expert, which never installed a re-planned
+#: chunk when delay == interval (stale4's episodes ran their first plan open loop, then held
+#: its last action); 2: :class:`~rapac_rl.transforms.DelayedActionChunk`'s timeline. The two
+#: agree when delay < interval (free, open4), so only those episodes may be continued.
+TIMELINE = 2
 ALL_LEVELS = (
     "grasp_easy", "catapult", "cartpole_thrust", "hard_lunar_lander", "mjc_half_cheetah",
     "mjc_swimmer", "mjc_walker", "h17_unicycle", "chain_lander", "catcher_v3", "trampoline",
@@ -132,7 +138,10 @@ def evaluate(args: argparse.Namespace) -> dict:
         expert = MPPIExpert(env, config)
         for mode in args.modes:
             delay, interval, committed = MODES[mode]
-            runs = entry["modes"].setdefault(mode, {"success": [], "steps": [], "seconds": []})
+            runs = entry["modes"].setdefault(mode, {"success": [], "steps": [], "seconds": [], "timeline": TIMELINE})
+            if len(runs["success"]) < args.episodes and runs.get("timeline", 1) != TIMELINE and delay == interval:
+                raise SystemExit(f"{path} holds {level}'s {mode} episodes of timeline {runs.get('timeline', 1)}, "
+                                 f"which differs from this one's ({TIMELINE}) at delay == interval; use a new --out")
             for episode in range(len(runs["success"]), args.episodes):
                 start = time.perf_counter()
                 outcome = run_episode(env, expert, episode_seed(args.seed, episode),

@@ -55,6 +55,11 @@ class MPPIExpert:
         self._started = np.zeros(env.batch_size[0], dtype=bool)
         self.reset()
 
+    @property
+    def horizon(self) -> int:
+        """The length of the chunks :meth:`plan` returns."""
+        return self.config.planner.horizon
+
     def reset(self, env_index: int | None = None) -> None:
         """Forgets the nominal plan of one copy (all by default), e.g. after a reset.
 

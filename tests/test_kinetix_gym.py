@@ -3,8 +3,10 @@ gymnasium's own checker, and stepping exactly like the torchrl env they are a vi
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
+from pathlib import Path
 import warnings
 
 import gymnasium as gym
@@ -17,19 +19,21 @@ from rapac_rl.envs.kinetix import GYM_ID, LEVELS, make_kinetix_env
 
 
 def test_importing_the_envs_package_registers_every_level():
-    code = ("import gymnasium as gym, rapac_rl.envs\n"
-            "env = gym.make('rapac_rl/Kinetix-cartpole_thrust-v0')\n"
-            "print(env.reset(seed=0)[0].shape, sum(i.startswith('rapac_rl/Kinetix-') for i in gym.registry))")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
-    assert out.split() == ["(108,)", "12"]
+    import rapac_rl.envs  # noqa: F401  (this module's imports have run it already)
+
+    assert sorted(i for i in gym.registry if i.startswith("rapac_rl/")) == sorted(GYM_ID.format(level=l) for l in LEVELS)
+    obs, _ = gym.make("rapac_rl/Kinetix-cartpole_thrust-v0").reset(seed=0)
+    assert obs.shape == (108,)
 
 
 def test_the_module_prefix_imports_the_registration():
     code = ("import gymnasium as gym\n"
+            "print('rapac_rl/Kinetix-h17_unicycle-v0' in gym.registry)\n"
             "env = gym.make('rapac_rl.envs:rapac_rl/Kinetix-h17_unicycle-v0')\n"
             "print(env.spec.id, env.spec.kwargs['level'])")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
-    assert out.split() == ["rapac_rl/Kinetix-h17_unicycle-v0", "h17_unicycle"]
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                         env=os.environ | {"PYTHONPATH": str(Path(__file__).resolve().parents[1])}).stdout
+    assert out.split() == ["False", "rapac_rl/Kinetix-h17_unicycle-v0", "h17_unicycle"]
 
 
 @pytest.mark.parametrize("level", LEVELS)

@@ -1,0 +1,63 @@
+"""Command-line pieces the entry points share: one-line usage errors and integer argument types."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import re
+import sys
+from typing import NoReturn
+
+
+class ArgumentParser(argparse.ArgumentParser):
+    """``argparse.ArgumentParser`` whose usage errors are one line, naming the bad value and ``--help``."""
+
+    def error(self, message: str) -> NoReturn:
+        print(f"{self.prog}: error: {message} (see {self.prog} --help)", file=sys.stderr)
+        raise SystemExit(2)
+
+
+def non_negative_int(text: str) -> int:
+    """An argparse type: ``"3"`` -> 3; negative numbers and non-integers are refused."""
+    if not re.fullmatch(r"\d+", text.strip()):
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}")
+    return int(text)
+
+
+def positive_int(text: str) -> int:
+    """An argparse type: ``"3"`` -> 3; 0, negative numbers and non-integers are refused."""
+    value = non_negative_int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
+    return value
+
+
+def non_negative_float(text: str) -> float:
+    """An argparse type: ``"0.5"`` -> 0.5; negative, infinite and non-numbers are refused."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not 0 <= value < math.inf:
+        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text!r}")
+    return value
+
+
+def int_list(text: str) -> list[int]:
+    """An argparse type for non-negative integers: ``"0-4"`` -> [0, 1, 2, 3, 4]; ``"0,2,5"`` -> [0, 2, 5].
+
+    Examples:
+        >>> int_list("0-2,5")
+        [0, 1, 2, 5]
+    """
+    values: list[int] = []
+    for part in text.split(","):
+        match = re.fullmatch(r"\s*(\d+)\s*(?:-\s*(\d+)\s*)?", part)
+        if not match:
+            raise argparse.ArgumentTypeError(
+                f"expected non-negative integers like '0-4' or '0,2,4', got {text!r}")
+        lo, hi = int(match[1]), int(match[2] if match[2] is not None else match[1])
+        if hi < lo:
+            raise argparse.ArgumentTypeError(f"the range {part.strip()!r} is empty; write low-high with low <= high")
+        values += range(lo, hi + 1)
+    return list(dict.fromkeys(values))

@@ -35,7 +35,7 @@ import numpy as np
 import torch
 
 from rapac_rl.envs import make_env
-from rapac_rl.policies import load_actor
+from rapac_rl.methods import load_actor
 from rapac_rl.remote import PolicyClient
 from rapac_rl.remote.actor import build_request
 from rapac_rl.remote.control_loop import RemoteControlLoop

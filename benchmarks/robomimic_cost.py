@@ -74,13 +74,14 @@ def profile_key(target: str) -> tuple:
 
 def run_cell(args, workers: int, num_envs: int, parallel: bool, progress: bool = False) -> tuple[float, list]:
     """Seconds and episode records of one cell."""
-    from rapac_rl.eval import delayed_env
-    from rapac_rl.methods import LEARNED_METHODS, MethodContext, default_chunking
+    from rapac_rl.cli.eval import delayed_env
+    from rapac_rl.methods import MethodContext, methods_for
+    from rapac_rl.profiles import profile
     from rapac_rl.rollouts import collect_episodes
 
     task = f"robomimic/{args.task}"
-    horizon, execute = default_chunking(task)
-    built = LEARNED_METHODS[args.method].build(MethodContext(task, 0, horizon, execute, args.checkpoints, 1.0))
+    horizon, execute = profile(task).horizon, profile(task).execute
+    built = methods_for(task)[args.method].build(MethodContext(task, 0, horizon, execute, args.checkpoints, 1.0))
     create_env = functools.partial(delayed_env, task, num_envs, 0.0, horizon, execute, args.delay,
                                    built.alignment, built.corrector, parallel=parallel)
     start = time.perf_counter()

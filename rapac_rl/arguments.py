@@ -1,20 +1,62 @@
-"""Command-line pieces the entry points share: one-line usage errors and integer argument types."""
+"""Command-line pieces the entry points share: one-line errors and integer argument types.
+
+Every command ends bad input with one line on stderr and a non-zero exit status: a usage
+error (a bad or conflicting flag) as ``<prog>: error: <message> (see <prog> --help)`` with
+status 2 (:class:`ArgumentParser`), anything found later (a missing file, a checkpoint that
+does not fit) as ``error: <message>`` with status 1 (:func:`fail`, :func:`one_line_errors`).
+"""
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
+import os
 import re
 import sys
+from collections.abc import Iterator
 from typing import NoReturn
 
 
 class ArgumentParser(argparse.ArgumentParser):
-    """``argparse.ArgumentParser`` whose usage errors are one line, naming the bad value and ``--help``."""
+    """``argparse.ArgumentParser`` whose usage errors are one line, naming the bad value and ``--help``.
+
+    Run as a console script of pyproject.toml (``rapac-eval``), its ``prog`` is that name.
+    """
+
+    def __init__(self, *args, **kwargs):
+        script = os.path.basename(sys.argv[0]) if sys.argv and sys.argv[0] else ""
+        if script.startswith("rapac-") and kwargs.get("prog"):
+            kwargs["prog"] = script
+        super().__init__(*args, **kwargs)
 
     def error(self, message: str) -> NoReturn:
         print(f"{self.prog}: error: {message} (see {self.prog} --help)", file=sys.stderr)
         raise SystemExit(2)
+
+
+def fail(message: str) -> SystemExit:
+    """The one-line error a command ends with once its flags are parsed (exit status 1, no traceback).
+
+    Examples:
+        >>> fail("--out x: cannot write there").code
+        'error: --out x: cannot write there'
+    """
+    return SystemExit(f"error: {message}")
+
+
+@contextlib.contextmanager
+def one_line_errors() -> Iterator[None]:
+    """Within the block, a missing file or a checkpoint that does not fit ends the command with :func:`fail`."""
+    try:
+        yield
+    except FileNotFoundError as error:
+        raise fail(str(error)) from None
+    except ValueError as error:
+        checkpoint = sys.modules.get("rapac_rl.policies.checkpoint")
+        if checkpoint is not None and isinstance(error, checkpoint.CheckpointError):
+            raise fail(str(error)) from None
+        raise
 
 
 def non_negative_int(text: str) -> int:

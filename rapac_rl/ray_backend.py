@@ -18,7 +18,7 @@ import argparse
 import os
 from collections.abc import Callable, Sequence
 
-from rapac_rl.eval import cell_label, run_cell
+from rapac_rl.cli.eval import cell_label, run_cell
 
 INSTALL_HINT = "pip install 'rapac-rl[ray]' (or pip install ray)"
 

@@ -25,7 +25,7 @@ import torch
 from rapac_rl.atomic_files import atomic_write
 from rapac_rl.baselines.a2c2 import a2c2_samples
 from rapac_rl.data import load_demos
-from rapac_rl.policies import load_actor
+from rapac_rl.methods import load_actor
 from rapac_rl.policies.checkpoint import CheckpointError, read_checkpoint, resolve_base, write_checkpoint_data
 
 

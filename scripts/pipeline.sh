@@ -8,31 +8,32 @@ usage() {
     cat <<USAGE
 usage: scripts/pipeline.sh TASK [SEED ...]
 
-  TASK    kinetix/<level> (d = 0..4) or robomimic/<can|square|transport> (d = 0..7);
+  TASK    kinetix/<level> or robomimic/<can|square|transport>;
           python -c "from rapac_rl.envs import list_envs; print(list_envs())" lists them
   SEED    training seeds (default: 0)
 
-environment (defaults in brackets):
-  EPISODES [500 kinetix, 200 robomimic]  expert demonstrations  DEMOS [data/demos, data/robomimic]
+Every default below is the task family's profile (rapac_rl/profiles.py; python -m
+rapac_rl.cli.profile TASK lists them); the methods trained and evaluated are the registry's
+(python -m rapac_rl.eval --list-methods). Environment (defaults in brackets):
+  EPISODES [demos.episodes]  expert demonstrations   DEMOS [demos.root]
   RECORDS [demo_records]  action records: demos are replayed from RECORDS/<family>/<task>.npz
                       when it exists (EPISODES then defaults to its count); one is written
                       after recording where there is none
-  WORKERS [1 kinetix, 2 robomimic]  expert (Kinetix) or replay (RoboMimic) processes
-  BASE_STEPS [8000 kinetix, 10000 robomimic]  base optimizer steps     CKPTS [checkpoints]
-  BASE_ARGS [none kinetix, "--lr 5e-4 --batch-size 128 --warmup-steps 250" robomimic]  more base
-                      training flags (docs/results/robomimic.md: Diffusion Policy's 1e-4 / 256 is
-                      far from done in a CPU's budget)
-  STEPS [6000 kinetix, 1500 robomimic]  RAPAC and A2C2 optimizer steps RESULTS [results/<family>]
-  SIZE [cpu]          base size: cpu or paper          EVAL_EPISODES [100 kinetix, 50 robomimic]
-  NUM_ENVS [25 kinetix, 5 robomimic]  env copies per evaluation worker
-  EVAL_WORKERS [1 kinetix, 2 robomimic]  collector processes per evaluation
-  PRETRAINED [none kinetix, pretrained robomimic]  where finished trainings are exported without
-                      their training state (python -m rapac_rl.export) and evaluated from; a
-                      training whose export is there is not run again
-  BASE_BAR [none kinetix; 0.8 can, square; 0.6 transport]  before any pathway is trained, the
-                      base's delay-free Naive cell is evaluated (and kept as the sweep's cell);
-                      the pipeline stops if a seed's success is below BASE_BAR (empty: no check)
-  ABLATION [1]        also train and evaluate the Table I variants (rapac-lora, rapac-target)
+  WORKERS [demos.expert_workers, demos.replay_workers]  expert or replay processes
+  BASE_STEPS [base.steps]  base optimizer steps     CKPTS [checkpoints]
+  BASE_ARGS [none]    more base training flags (the base's recipe is the profile's base.*:
+                      docs/results/robomimic.md for RoboMimic's)
+  STEPS [pathway.steps]  optimizer steps of every method trained on the base
+  RESULTS [results/<family>]  SIZE [cpu]  base size: cpu or paper
+  EVAL_EPISODES [sweep.episodes]  NUM_ENVS [sweep.num_envs]  env copies per evaluation worker
+  EVAL_WORKERS [sweep.workers]  collector processes per evaluation
+  PRETRAINED [sweep.export_to]  where finished trainings are exported without their
+                      training state (python -m rapac_rl.export) and evaluated from; a
+                      training whose export is there is not run again (empty: none)
+  BASE_BAR [sweep.base_bar]  before any pathway is trained, the base's delay-free Naive cell
+                      is evaluated (and kept as the sweep's cell); the pipeline stops if a
+                      seed's success is below BASE_BAR (empty: no check)
+  ABLATION [1]        also train and evaluate the Table I variants (ablation_methods)
   JOBS [1]            parallel lanes for the trainings and the evaluations (one per free core)
   COMMIT [0]          1: git-commit every exported checkpoint and every evaluated cell as it lands
 USAGE
@@ -41,30 +42,25 @@ USAGE
 task=$1; shift
 seeds=("${@:-0}")
 family=${task%%/*} name=${task#*/}
+profile=$(python -m rapac_rl.cli.profile --shell "$task" delays demos.root demos.suffix demos.episodes \
+    demos.expert_workers demos.replay_workers sweep.episodes sweep.num_envs sweep.workers sweep.export_to \
+    sweep.base_bar methods ablation_methods trained)
+eval "$profile"  # profile_<field>=<value> lines
 ckpts=${CKPTS:-checkpoints}
 results=${RESULTS:-results/$family}
 record=${RECORDS:-demo_records}/$family/$name.npz
-case $family in
-    kinetix)
-        demos=${DEMOS:-data/demos}/$name delays=0-4 steps=${STEPS:-6000} base_steps=${BASE_STEPS:-8000}
-        base_args=${BASE_ARGS:-}
-        demo_args=(--episodes "${EPISODES:-500}" --save-record "$record")
-        [[ -f $record ]] && demo_args=(--from-record "$record" ${EPISODES:+--episodes "$EPISODES"})
-        python -m rapac_rl.demos "$task" --out "$demos" --workers "${WORKERS:-1}" "${demo_args[@]}"
-        eval_episodes=${EVAL_EPISODES:-100} num_envs=${NUM_ENVS:-25} eval_workers=${EVAL_WORKERS:-1}
-        pretrained=${PRETRAINED:-} base_bar=${BASE_BAR:-} ;;
-    robomimic)
-        demos=${DEMOS:-data/robomimic}/$name.hdf5 delays=0-7 steps=${STEPS:-1500} base_steps=${BASE_STEPS:-10000}
-        base_args=${BASE_ARGS---lr 5e-4 --batch-size 128 --warmup-steps 250}
-        demo_args=(--episodes "${EPISODES:-200}" --save-record "$record")
-        [[ -f $record ]] && demo_args=(--from-record "$record" --workers "${WORKERS:-2}" ${EPISODES:+--episodes "$EPISODES"})
-        python -m rapac_rl.envs.robomimic.record --task "$name" --out "$demos" "${demo_args[@]}"
-        eval_episodes=${EVAL_EPISODES:-50} num_envs=${NUM_ENVS:-5} eval_workers=${EVAL_WORKERS:-2}
-        pretrained=${PRETRAINED-pretrained} default_bar=0.8
-        [[ $name == transport ]] && default_bar=0.6
-        base_bar=${BASE_BAR-$default_bar} ;;
-    *) echo "error: unknown task family in TASK=$task (kinetix/<level> or robomimic/<task>)" >&2; exit 2 ;;
-esac
+demos=${DEMOS:-$profile_demos_root}/$name$profile_demos_suffix
+if [[ -f $record ]]; then
+    demo_args=(--from-record "$record" --workers "${WORKERS:-$profile_demos_replay_workers}"
+               ${EPISODES:+--episodes "$EPISODES"})
+else
+    demo_args=(--episodes "${EPISODES:-$profile_demos_episodes}" --save-record "$record")
+    if [[ -n $profile_demos_expert_workers ]]; then demo_args+=(--workers "${WORKERS:-$profile_demos_expert_workers}"); fi
+fi
+python -m rapac_rl.demos "$task" --out "$demos" "${demo_args[@]}"
+eval_episodes=${EVAL_EPISODES:-$profile_sweep_episodes} num_envs=${NUM_ENVS:-$profile_sweep_num_envs}
+eval_workers=${EVAL_WORKERS:-$profile_sweep_workers}
+pretrained=${PRETRAINED-$profile_sweep_export_to} base_bar=${BASE_BAR-$profile_sweep_base_bar} base_args=${BASE_ARGS:-}
 jobs=${JOBS:-1}
 # commit PATH MESSAGE: with COMMIT=1, commits PATH alone (one lane at a time)
 commit() {
@@ -84,7 +80,7 @@ run_lanes() {
 seed_dir() { echo "${task//\//_}/seed$1"; }
 ckpt_dir() { echo "$ckpts/$(seed_dir "$1")"; }
 evaluated=${pretrained:-$ckpts}
-# train SEED TRAINED ARGS...: trains SEED's TRAINED (base, rapac, ...) unless its export exists, then exports it
+# train SEED FOLDER ARGS...: trains SEED's FOLDER (base, rapac, ...) unless its export exists, then exports it
 train() { local seed=$1 trained=$2; shift 2
     local out; out=$(ckpt_dir "$seed")/$trained
     [[ -n $pretrained && -f $pretrained/$(seed_dir "$seed")/$trained/final.pt ]] && return 0
@@ -98,19 +94,20 @@ train() { local seed=$1 trained=$2; shift 2
 }
 base_of() { echo "$evaluated/$(seed_dir "$1")/base/final.pt"; }
 # shellcheck disable=SC2086  # base_args is a list of flags
-train_base() { train "$1" base base --size "${SIZE:-cpu}" --steps "$base_steps" $base_args; }
-train_pathway() {  # SEED:KIND, KIND one of full, a2c2, lora, target
-    local seed=${1%%:*} kind=${1#*:}
-    case $kind in
-        a2c2) train "$seed" a2c2 a2c2 --base "$(base_of "$seed")" --steps "$steps" ;;
-        full) train "$seed" rapac rapac --base "$(base_of "$seed")" --variant full --steps "$steps" ;;
-        *) train "$seed" "rapac-$kind" rapac --base "$(base_of "$seed")" --variant "$kind" --steps "$steps" ;;
-    esac
+train_base() { train "$1" base base --size "${SIZE:-cpu}" ${BASE_STEPS:+--steps "$BASE_STEPS"} $base_args; }
+train_pathway() {  # SEED:METHOD, a method that trains its own checkpoint on the base
+    local seed=${1%%:*} method=${1#*:}
+    train "$seed" "$method" "$method" --base "$(base_of "$seed")" ${STEPS:+--steps "$STEPS"}
 }
-kinds=(full a2c2) methods=(naive rtc a2c2 rapac)
-[[ ${ABLATION:-1} == 1 ]] && kinds+=(lora target) methods+=(rapac-lora rapac-target)
+read -ra methods <<< "$profile_methods"
+compared=$(IFS=,; echo "${methods[*]}")
+if [[ ${ABLATION:-1} == 1 ]]; then read -ra more <<< "$profile_ablation_methods"; methods+=("${more[@]}"); fi
 pathways=()
-for seed in "${seeds[@]}"; do for kind in "${kinds[@]}"; do pathways+=("$seed:$kind"); done; done
+for seed in "${seeds[@]}"; do
+    for method in "${methods[@]}"; do
+        if [[ " $profile_trained " == *" $method "* ]]; then pathways+=("$seed:$method"); fi
+    done
+done
 seed_list=$(IFS=,; echo "${seeds[*]}")
 evaluate() { python -m rapac_rl.eval --task "$task" --seeds "$seed_list" --episodes "$eval_episodes" \
     --num-envs "$num_envs" --workers "$eval_workers" --checkpoints "$evaluated" --out "$results" "$@"; }
@@ -135,11 +132,12 @@ PY
 fi
 run_lanes train_pathway "${pathways[@]}"
 cells=()
-for d in $(python -c "from rapac_rl.eval import parse_int_list; print(*parse_int_list('$delays'))"); do
+for d in $profile_delays; do
     for m in "${methods[@]}"; do cells+=("$m:$d"); done
 done
 run_lanes evaluate_cell "${cells[@]}"
 # every cell is in results.json now: these print the tables and write the plots
-evaluate --methods naive,rtc,a2c2,rapac --delays "$delays"
-[[ ${ABLATION:-1} == 1 ]] && evaluate --ablation --delays "$delays"
+delay_list=${profile_delays// /,}
+evaluate --methods "$compared" --delays "$delay_list"
+[[ ${ABLATION:-1} == 1 ]] && evaluate --ablation --delays "$delay_list"
 echo "done: $task seeds $seed_list -> $results/results.json"

@@ -17,7 +17,7 @@ import functools
 import math
 from pathlib import Path
 
-from rapac_rl.eval import delayed_env
+from rapac_rl.cli.eval import delayed_env
 from rapac_rl.methods import MethodContext, checkpoint_path, methods_for
 from rapac_rl.policies.checkpoint import file_hash, loaded_files
 from rapac_rl.remote.trace import trace_delay
@@ -29,7 +29,7 @@ def simulate(record: dict, checkpoints: Path, store: ResultStore, num_envs: int)
     task, name, seed = record["task"], record["method"], record["seed"]
     method = methods_for(task)[name]
     ctx = MethodContext(task, seed, record["horizon"], record["execute"], checkpoints, record["noise_scale"])
-    path = checkpoint_path(ctx, method.trained)
+    path = checkpoint_path(ctx, method.folder)
     cell = {k: identity_field(record, k) for k in IDENTITY} | {
         "num_envs": num_envs, "workers": 1, "protocol": PROTOCOL, "remote": None, "control_hz": None,
         "checkpoints": {str(f): file_hash(f) for f in loaded_files(path, task=task)}, "checkpoint": str(path),

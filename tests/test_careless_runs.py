@@ -19,7 +19,7 @@ from pathlib import Path
 
 import pytest
 
-from rapac_rl.eval import main as eval_main
+from rapac_rl.cli.eval import main as eval_main
 from rapac_rl.results import PROTOCOL, ResultStore, format_table, summarize
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -243,9 +243,9 @@ def test_table_uses_method_names_in_the_papers_order_and_std_only_with_several_s
     assert "+-" not in out and "one seed" in out
     cells = [{"task": "t", "method": m, "delay": 0, "seed": s, "episodes": 10, "success_rate": 0.5}
              for m in ("rapac", "a2c2", "naive", "rtc") for s in (0, 1)]
-    from rapac_rl.methods import LEARNED_METHODS
+    from rapac_rl.methods import methods_for
 
-    table = format_table(summarize(cells), [0], {m.name: m.label for m in LEARNED_METHODS.values()})
+    table = format_table(summarize(cells), [0], {m.name: m.label for m in methods_for("kinetix/cartpole_thrust").values()})
     assert [line.split()[1] for line in table.splitlines()[1:5]] == ["Naive", "RTC", "A2C2", "RAPAC-DP"]
     assert "0.500 +-0.000 [0.112]" in table and "across 2 seeds" in table
     from rapac_rl.results import format_ablation_table

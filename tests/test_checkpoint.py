@@ -4,7 +4,8 @@ import pytest
 import torch
 
 from rapac_rl.baselines import A2C2Actor, A2C2Config, A2C2Head, RTCActor, RTCConfig
-from rapac_rl.policies import CheckpointError, FlowActor, RAPACActor, load_actor, read_checkpoint, save_checkpoint
+from rapac_rl.methods import load_actor
+from rapac_rl.policies import CheckpointError, FlowActor, RAPACActor, read_checkpoint, save_checkpoint
 from test_flow_policy import tiny_policy
 from test_rapac import request_td, trained_rapac
 

@@ -4,7 +4,8 @@ import pytest
 import torch
 
 from rapac_rl.baselines import A2C2Actor, A2C2Config, A2C2Head, RTCActor, RTCConfig
-from rapac_rl.policies import CheckpointError, DiffusionActor, RAPACActor, load_actor, read_checkpoint, save_checkpoint
+from rapac_rl.methods import load_actor
+from rapac_rl.policies import CheckpointError, DiffusionActor, RAPACActor, read_checkpoint, save_checkpoint
 from robomimic_demos import ACTION_DIM, OBS_DIM
 from test_checkpoint import save_base
 from test_dit_policy import tiny_dit

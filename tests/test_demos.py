@@ -8,7 +8,8 @@ import sys
 import pytest
 import torch
 
-import rapac_rl.demos as demos
+import rapac_rl.cli.demos as demos
+import rapac_rl.cli.kinetix_demos as kinetix_demos
 from rapac_rl.data import load_demos, read_metadata
 
 ARGS = ["kinetix/cartpole_thrust", "--chunk", "1", "--samples", "8", "--horizon", "8"]
@@ -19,7 +20,7 @@ def record(out, episodes: int) -> None:
 
 
 def test_help_is_fast():
-    code = "import sys, rapac_rl.demos as d; d.parse_args(['-h'])"
+    code = "import sys, rapac_rl.cli.demos as d; d.parse_args(['-h'])"
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, timeout=20)
     assert b"--episodes" in done.stdout
 
@@ -47,7 +48,7 @@ def test_demos_storage_and_loader(tmp_path):
 
 def test_resume_after_interruption_continues_without_duplicates(tmp_path, monkeypatch):
     record(tmp_path / "whole", 3)
-    original, calls = demos.record_episodes, []
+    original, calls = kinetix_demos.record_episodes, []
 
     def interrupted(*args, **kwargs):
         if calls:
@@ -55,11 +56,11 @@ def test_resume_after_interruption_continues_without_duplicates(tmp_path, monkey
         calls.append(args[3])
         return original(*args, **kwargs)
 
-    monkeypatch.setattr(demos, "record_episodes", interrupted)
+    monkeypatch.setattr(kinetix_demos, "record_episodes", interrupted)
     with pytest.raises(KeyboardInterrupt):
         record(tmp_path / "resumed", 3)
     assert read_metadata(tmp_path / "resumed")["episodes"] == 1
-    monkeypatch.setattr(demos, "record_episodes", original)
+    monkeypatch.setattr(kinetix_demos, "record_episodes", original)
     record(tmp_path / "resumed", 3)
 
     whole, _ = load_demos(tmp_path / "whole")
@@ -139,3 +140,24 @@ def test_action_record_refuses_another_level_and_a_diverged_replay(tmp_path):
         demos.main(["kinetix/cartpole_thrust", "--out", str(tmp_path / "bad"),
                     "--from-record", str(tmp_path / "bad.npz")])
     assert read_metadata(tmp_path / "bad") is None or read_metadata(tmp_path / "bad")["episodes"] == 0
+
+
+def test_one_command_records_every_family_and_refuses_another_familys_options(tmp_path, capsys):
+    from rapac_rl.envs.robomimic.record import main as record_alias
+
+    args = demos.parse_args(["robomimic/can", "--out", str(tmp_path / "can.hdf5")])
+    assert (args.workers, args.episodes, args.seed) == (1, None, None)
+    replay = demos.parse_args(["robomimic/can", "--out", "x", "--from-record", "r.npz"])
+    assert replay.workers == 2  # the RoboMimic profile's replay processes
+    assert demos.parse_args(ARGS + ["--out", "x"]).workers == 1
+    for argv, message in ((["robomimic/can", "--chunk", "2"], "--chunk applies to kinetix demonstrations"),
+                          (["kinetix/catapult", "--keep-failures"], "--keep-failures applies to robomimic"),
+                          (["robomimic/can", "--workers", "2"], "the robomimic expert runs in one process"),
+                          (["gym/Pendulum-v1"], "expected kinetix/<task> or robomimic/<task>")):
+        with pytest.raises(SystemExit) as refused:
+            demos.main([*argv, "--out", str(tmp_path / "x")])
+        assert refused.value.code == 2 and message in capsys.readouterr().err
+    with pytest.raises(SystemExit) as refused:  # the old command forwards to the same checks
+        record_alias(["--task", "can", "--out", str(tmp_path / "x"), "--samples", "4"])
+    err = capsys.readouterr().err
+    assert refused.value.code == 2 and err.startswith("python -m rapac_rl.envs.robomimic.record: error: --samples")

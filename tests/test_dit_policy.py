@@ -113,7 +113,7 @@ def test_actor_reads_the_history_and_writes_denormalized_chunks():
 
 
 def test_diffusers_is_imported_lazily():
-    code = ("import sys, rapac_rl.policies, rapac_rl.baselines, rapac_rl.train as t, rapac_rl.eval as e; "
+    code = ("import sys, rapac_rl.policies, rapac_rl.baselines, rapac_rl.cli.train as t, rapac_rl.cli.eval as e; "
             "t.build_parser(); e.build_parser(); print('diffusers' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"

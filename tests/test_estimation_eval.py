@@ -8,7 +8,7 @@ import sys
 
 import pytest
 
-from rapac_rl.estimation_eval import delay_models, heavy_tailed_trace, main
+from rapac_rl.cli.estimation_eval import delay_models, heavy_tailed_trace, main
 
 
 def run(out, *extra):

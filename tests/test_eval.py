@@ -8,7 +8,7 @@ import sys
 
 import pytest
 
-from rapac_rl.eval import main, parse_int_list, parse_tasks
+from rapac_rl.cli.eval import main, parse_int_list, parse_tasks
 from rapac_rl.results import PROTOCOL, ResultStore, summarize
 
 

@@ -8,7 +8,8 @@ import pytest
 import torch
 
 from rapac_rl.eval import main as evaluate
-from rapac_rl.methods import LEARNED_METHODS, MethodContext, default_chunking
+from rapac_rl.methods import MethodContext, methods_for
+from rapac_rl.profiles import profile
 from rapac_rl.train import main as train
 from robomimic_demos import write_tiny_hdf5
 from test_eval_learned import random_demos
@@ -36,7 +37,7 @@ def test_dit_methods_run_through_the_executor_with_an_observation_history(tmp_pa
     task = "kinetix/cartpole_thrust"
     train_all(random_demos(tmp_path / "demos", task), task, tmp_path / "checkpoints")
     ctx = MethodContext(task, 0, 8, 4, tmp_path / "checkpoints")
-    built = LEARNED_METHODS["a2c2"].build(ctx)
+    built = methods_for(task)["a2c2"].build(ctx)
     assert built.actor.in_keys[0] == "observation_history"
     assert [type(t).__name__ for t in built.corrector()] == ["ObservationHistory", "A2C2Correction"]
     torch.manual_seed(0)
@@ -50,7 +51,7 @@ def test_dit_methods_run_through_the_executor_with_an_observation_history(tmp_pa
 def test_robomimic_can_eval_from_hdf5_trained_checkpoints(tmp_path):
     task = "robomimic/can"
     train_all(write_tiny_hdf5(tmp_path / "can.hdf5"), task, tmp_path / "checkpoints")
-    assert default_chunking(task) == (16, 8)
+    assert (profile(task).horizon, profile(task).execute) == (16, 8)
     args = ["--task", task, "--methods", ",".join(METHODS), "--delays", "0,7", "--seeds", "0", "--episodes", "1",
             "--num-envs", "2", "--checkpoints", str(tmp_path / "checkpoints"), "--out", str(tmp_path / "eval")]
     assert evaluate(args) == 0

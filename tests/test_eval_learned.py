@@ -118,7 +118,7 @@ def test_missing_checkpoint_names_the_file(tmp_path):
 
 def test_exported_checkpoints_drop_training_state_and_still_evaluate(checkpoints, tmp_path, capsys):
     from rapac_rl.export import main as export
-    from rapac_rl.policies import load_actor
+    from rapac_rl.methods import load_actor
     from rapac_rl.policies.checkpoint import read_checkpoint
 
     assert export(["--task", TASK, "--source", str(checkpoints), "--dest", str(tmp_path / "shipped")]) == 0

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from rapac_rl.eval import build_parser, main, plan, run_cell
+from rapac_rl.cli.eval import build_parser, main, plan, run_cell
 
 ray = pytest.importorskip("ray")
 pytestmark = pytest.mark.slow  # about 40 s: a local Ray starts and runs Kinetix cells

@@ -4,8 +4,9 @@ import pytest
 import torch
 from tensordict import TensorDict
 
-from rapac_rl.eval import build_parser
-from rapac_rl.policies import CheckpointError, DiffusionActor, load_actor
+from rapac_rl.cli.eval import build_parser
+from rapac_rl.methods import load_actor
+from rapac_rl.policies import CheckpointError, DiffusionActor
 from robomimic_demos import ACTION_DIM, OBS_DIM
 from test_checkpoint import save_base
 from test_dit_policy import tiny_dit

@@ -13,7 +13,8 @@ import torch
 from websockets.sync.client import connect
 
 from rapac_rl.envs import make_env
-from rapac_rl.policies import ChunkActor, FlowActor, FlowMixerConfig, FlowPolicy, RAPACActor, RAPACConfig, load_actor
+from rapac_rl.methods import load_actor
+from rapac_rl.policies import ChunkActor, FlowActor, FlowMixerConfig, FlowPolicy, RAPACActor, RAPACConfig
 from rapac_rl.remote import PolicyClient, PolicyServer, RemoteActor, actor_metadata
 from rapac_rl.remote.control_loop import RemoteControlLoop
 from rapac_rl.remote.protocol import (VERSION, ChunkResponse, ErrorResponse, Hello, InferRequest, ProtocolError,
@@ -257,7 +258,7 @@ def test_recorded_trace_replays_the_measured_delay_in_simulation(serve, tmp_path
 
 # ---------------------------------------------------------------- eval --remote
 def test_eval_remote_writes_records_with_measured_delays_and_a_trace(serve, tmp_path):
-    from rapac_rl.eval import build_parser, main, plan
+    from rapac_rl.cli.eval import build_parser, main, plan
     from rapac_rl.results import ResultStore
 
     actor = load_actor(f"{PRETRAINED}/base/final.pt", noise_scale=0.0)
@@ -333,7 +334,7 @@ def test_serve_and_proxy_commands_refuse_bad_arguments(tmp_path, capsys):
 
 
 def test_eval_remote_names_an_unreachable_server_and_refuses_bad_flags(tmp_path):
-    from rapac_rl.eval import main
+    from rapac_rl.cli.eval import main
 
     args = ["--task", "kinetix/cartpole_thrust", "--remote", "ws://127.0.0.1:9", "--out", str(tmp_path)]
     with pytest.raises(SystemExit, match="error: --remote ws://127.0.0.1:9: could not connect"):

@@ -14,7 +14,7 @@ from rapac_rl.envs.robomimic.action_record import (  # noqa: E402
     save_action_record,
     state_digest,
 )
-from rapac_rl.envs.robomimic.record import record  # noqa: E402
+from rapac_rl.cli.robomimic_demos import record  # noqa: E402
 
 RECORDS = Path(__file__).parents[1] / "demo_records" / "robomimic"
 

@@ -112,7 +112,7 @@ def test_square_expert_succeeds():
 @pytest.mark.slow
 def test_record_resumes(tmp_path):
     from rapac_rl.data.robomimic_hdf5 import load_robomimic_hdf5
-    from rapac_rl.envs.robomimic.record import record
+    from rapac_rl.cli.robomimic_demos import record
 
     path = tmp_path / "can.hdf5"
     assert record("can", 1, path, progress=False) == 1

@@ -9,7 +9,8 @@ from tensordict import TensorDict
 
 from rapac_rl.baselines import A2C2Actor
 from rapac_rl.data.task_demos import load_task_demos, with_actions
-from rapac_rl.policies import FlowActor, Normalizer, RAPACActor, load_actor, read_checkpoint
+from rapac_rl.methods import load_actor
+from rapac_rl.policies import FlowActor, Normalizer, RAPACActor, read_checkpoint
 from rapac_rl.train import main
 from synthetic_demos import write_synthetic_demos
 
@@ -22,7 +23,7 @@ def common(demos, out, steps, *extra):
 
 
 def test_help_is_fast_and_imports_no_torch():
-    code = "import sys, rapac_rl.train as t; t.build_parser(); print('torch' in sys.modules)"
+    code = "import sys, rapac_rl.cli.train as t; t.build_parser(); print('torch' in sys.modules)"
     assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip() == "False"
     out = subprocess.run([sys.executable, "-m", "rapac_rl.train", "--help"], capture_output=True, text=True, check=True)
     assert "--variant" in out.stdout and "--base" in out.stdout
@@ -82,8 +83,9 @@ def test_episodes_trains_on_the_first_episodes_only(tmp_path):
 
 def test_a2c2_noise_scale_is_the_tasks_unless_given_and_resuming_keeps_it(tmp_path, capsys):
     demos = write_synthetic_demos(tmp_path / "demos", episodes=4)
-    assert main(["base", *common(demos, tmp_path / "base", 1, "--noise-scale", "0.5")]) == 2
-    assert "--noise-scale applies to a2c2 training" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as refused:
+        main(["base", *common(demos, tmp_path / "base", 1, "--noise-scale", "0.5")])
+    assert refused.value.code == 2 and "--noise-scale applies to a2c2 training" in capsys.readouterr().err
     assert main(["base", *common(demos, tmp_path / "base", 1)]) == 0
     base = str(tmp_path / "base" / "final.pt")
     assert main(["a2c2", *common(demos, tmp_path / "a2c2", 1, "--base", base)]) == 0
@@ -101,11 +103,13 @@ def test_mismatched_resume_and_demos_are_refused(tmp_path):
         main(["base", *common(demos, tmp_path / "base", 4, "--size", "paper")])
     with pytest.raises(SystemExit, match="demonstrations of 'kinetix/cartpole_thrust', not of --task 'kinetix/catapult'"):
         main(["base", *common(demos, tmp_path / "other", 2), "--task", "kinetix/catapult"])
-    assert main(["rapac", *common(demos, tmp_path / "rapac", 2)]) == 2  # no --base
+    with pytest.raises(SystemExit) as refused:
+        main(["rapac", *common(demos, tmp_path / "rapac", 2)])  # no --base
+    assert refused.value.code == 2
 
 
 def test_learning_rate_warms_up_then_follows_its_schedule():
-    from rapac_rl.train import learning_rate
+    from rapac_rl.cli.train import learning_rate
 
     assert learning_rate(0, 1.0, 4, 12, "cosine") == 0.25 and learning_rate(3, 1.0, 4, 12, "cosine") == 1.0
     assert learning_rate(4, 1.0, 4, 12, "cosine") == 1.0

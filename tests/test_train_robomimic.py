@@ -4,7 +4,8 @@ import pytest
 import torch
 
 from rapac_rl.baselines import A2C2Actor
-from rapac_rl.policies import DiffusionActor, RAPACActor, load_actor, read_checkpoint
+from rapac_rl.methods import load_actor
+from rapac_rl.policies import DiffusionActor, RAPACActor, read_checkpoint
 from rapac_rl.train import main
 from robomimic_demos import write_tiny_hdf5
 
@@ -31,7 +32,7 @@ def test_dit_base_with_ema_resumes_exactly_and_adapters_train_on_it(tmp_path, ca
     assert any(not torch.equal(a, b) for a, b in zip(averaged, resumed["train"]["trained"]))
     assert resumed["spec"]["family"] == "dit" and resumed["spec"]["net"]["horizon"] == 16
     recipe = {k: resumed["train"]["args"][k] for k in ("lr", "weight_decay", "warmup_steps", "lr_schedule")}
-    assert recipe == {"lr": 1e-4, "weight_decay": 1e-3, "warmup_steps": 500, "lr_schedule": "cosine"}
+    assert recipe == {"lr": 5e-4, "weight_decay": 1e-3, "warmup_steps": 250, "lr_schedule": "cosine"}  # the profile's
     assert (tmp_path / "base" / "base" / "scalars" / "loss.csv").read_text().count("\n") == 6
     assert isinstance(load_actor(tmp_path / "base" / "final.pt", task=TASK), DiffusionActor)
 
@@ -40,6 +41,8 @@ def test_dit_base_with_ema_resumes_exactly_and_adapters_train_on_it(tmp_path, ca
     assert "trainable" in capsys.readouterr().out
     rapac = load_actor(tmp_path / "rapac" / "final.pt")
     assert isinstance(rapac, RAPACActor) and rapac.config.max_delay == 7 and rapac.alignment == "response"
+    pathway = {k: rapac.train_args[k] for k in ("lr", "weight_decay", "warmup_steps", "lr_schedule", "ema")}
+    assert pathway == {"lr": 1e-4, "weight_decay": 1e-3, "warmup_steps": 500, "lr_schedule": "cosine", "ema": True}
     assert main(["rapac", *common(demos, tmp_path / "rapac", 5, "--base", base)]) == 0
     assert read_checkpoint(tmp_path / "rapac" / "final.pt")["train"]["step"] == 5
     assert main(["a2c2", *common(demos, tmp_path / "a2c2", 3, "--base", base)]) == 0

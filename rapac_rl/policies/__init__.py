@@ -1,6 +1,9 @@
-"""Policies: chunk actors, the flow and diffusion base generators, RAPAC's compensation pathway, checkpoints."""
+"""Policies: chunk actors, the flow and diffusion base generators, RAPAC's compensation pathway, checkpoints.
 
-from rapac_rl.policies.checkpoint import CheckpointError, load_actor, load_policy, read_checkpoint, save_checkpoint
+A checkpoint loads into the actor of its method with :func:`rapac_rl.methods.load_actor`.
+"""
+
+from rapac_rl.policies.checkpoint import CheckpointError, load_policy, read_checkpoint, save_checkpoint
 from rapac_rl.policies.chunk_actor import ChunkActor
 from rapac_rl.policies.diffusion_policy import DiffusionActor, DiffusionPolicy, NoiseSchedule
 from rapac_rl.policies.dit import DIT_SIZES, DiffusionTransformer, DiTConfig
@@ -19,5 +22,5 @@ __all__ = [
     "DiffusionTransformer", "EMA", "FlowActor", "FlowMixer", "FlowMixerConfig", "FlowPolicy", "GeneratorActor",
     "HISTORY_KEY", "LoRAConfig", "MIXER_SIZES", "NoiseSchedule", "Normalizer", "PendingEncoder",
     "PendingEncoderConfig", "PendingTokenConfig", "PendingTokenEncoder", "RAPACActor", "RAPACConfig", "VARIANTS",
-    "load_actor", "load_policy", "read_checkpoint", "save_checkpoint",
+    "load_policy", "read_checkpoint", "save_checkpoint",
 ]

@@ -1,13 +1,17 @@
 """Checkpoints: plain tensors and JSON-able specs in one ``torch.save`` file, read with ``weights_only``.
 
-Every checkpoint is a dict with ``format``, ``kind`` (``"base"``, ``"rapac"``, ``"a2c2"``),
-``task``, ``spec`` (constructor arguments), ``state`` (tensors) and optionally ``train``
-(step, optimizer state, RNG state: what resuming needs). Base checkpoints also carry
-``hash``, a SHA-256 of their spec and weights; their spec's ``family`` names the base
-(``"dit"`` for a :class:`~rapac_rl.policies.DiffusionPolicy`; absent means a flow policy). Adapter checkpoints (``rapac``, ``a2c2``)
-hold only their own weights and record their base under ``base``: ``path``, ``relpath``
-(from the adapter's folder) and ``hash``; loading them onto any other base fails.
-Writes are atomic (a temporary file, then ``os.replace``).
+Every checkpoint is a dict with ``format``, ``kind`` (``"base"``, or the adapter a method
+trains: ``"rapac"``, ``"a2c2"``), ``task``, ``spec`` (constructor arguments), ``state``
+(tensors) and optionally ``train`` (the run's resolved configuration under ``args``; step,
+optimizer state, RNG state: what resuming needs). Base checkpoints also carry ``hash``, a
+SHA-256 of their spec and weights; their spec's ``family`` names the base (``"dit"`` for a
+:class:`~rapac_rl.policies.DiffusionPolicy`; absent means a flow policy). Adapter checkpoints
+(every other kind) hold only their own weights and record their base under ``base``:
+``path``, ``relpath`` (from the adapter's folder) and ``hash``; loading them onto any other
+base fails. Writes are atomic (a temporary file, then ``os.replace``).
+
+How a checkpoint of each kind becomes an actor is the method registry's
+(:func:`rapac_rl.methods.load_actor`); this module rebuilds only the frozen base policy.
 """
 
 from __future__ import annotations
@@ -20,18 +24,14 @@ from pathlib import Path
 import torch
 
 from rapac_rl.atomic_files import atomic_write
-from rapac_rl.policies.diffusion_policy import DiffusionActor, DiffusionPolicy
-from rapac_rl.policies.flow_policy import FlowActor, FlowPolicy
-from rapac_rl.policies.generator_actor import ChunkGenerator, GeneratorActor
+from rapac_rl.policies.diffusion_policy import DiffusionPolicy
+from rapac_rl.policies.flow_policy import FlowPolicy
+from rapac_rl.policies.generator_actor import ChunkGenerator
 
 FORMAT = "rapac_rl.checkpoint/1"
-KINDS = ("base", "rapac", "a2c2")
 
-#: Base families: the policy class a base spec rebuilds, and the actor of its Naive method.
-FAMILIES: dict[str, tuple[type, type]] = {
-    "flow": (FlowPolicy, FlowActor),
-    "dit": (DiffusionPolicy, DiffusionActor),
-}
+#: Base families: the policy class a base spec rebuilds.
+FAMILIES: dict[str, type] = {"flow": FlowPolicy, "dit": DiffusionPolicy}
 
 
 class CheckpointError(ValueError):
@@ -62,7 +62,7 @@ def save_checkpoint(
 
     Args:
         path: the file.
-        kind: ``"base"``, ``"rapac"`` or ``"a2c2"``.
+        kind: ``"base"``, or an adapter's kind (``"rapac"``, ``"a2c2"``).
         task: the env name it was trained for, e.g. ``"kinetix/cartpole_thrust"``.
         spec: JSON-able constructor arguments.
         state: the weights to store (for adapters, only the adapter's).
@@ -75,11 +75,11 @@ def save_checkpoint(
         >>> policy = FlowPolicy(FlowMixerConfig(obs_dim=3, action_dim=2))
         >>> path = save_checkpoint(tempfile.mkdtemp() + "/base.pt", kind="base", task="kinetix/catapult",
         ...                        spec=policy.spec(), state=policy.state_dict())
-        >>> load_actor(path).alignment
-        'request'
+        >>> type(load_policy(path)).__name__
+        'FlowPolicy'
     """
-    if kind not in KINDS:
-        raise ValueError(f"kind must be one of {KINDS}, got kind={kind!r}")
+    if not kind or not isinstance(kind, str):
+        raise ValueError(f"kind must be 'base' or an adapter's kind, got kind={kind!r}")
     path = Path(path)
     state = {k: v.detach().cpu().clone() for k, v in state.items()}
     data = {"format": FORMAT, "kind": kind, "task": task, "spec": spec, "state": state}
@@ -158,20 +158,25 @@ def loaded_files(path: str | Path, *, task: str | None = None) -> list[Path]:
     return [Path(path), base]
 
 
-def _family(spec: dict) -> tuple[type, type]:
-    family = spec.get("family", "flow")
-    if family not in FAMILIES:
-        raise CheckpointError(f"unknown base family {family!r}; known: {sorted(FAMILIES)}")
-    return FAMILIES[family]
+def family(spec: dict) -> str:
+    """The base family a base spec names (``"flow"`` or ``"dit"``)."""
+    name = spec.get("family", "flow")
+    if name not in FAMILIES:
+        raise CheckpointError(f"unknown base family {name!r}; known: {sorted(FAMILIES)}")
+    return name
 
 
-def _policy(data: dict, sampler: tuple[str, int] | None = None) -> ChunkGenerator:
-    policy = _family(data["spec"])[0].from_spec(data["spec"])
+def base_policy(data: dict, sampler: tuple[str, int] | None = None) -> ChunkGenerator:
+    """The frozen base policy of base checkpoint ``data`` (:func:`read_checkpoint`), in eval mode, no grad.
+
+    ``sampler``: diffusion bases only, ``(name, steps)`` replaces the saved sampler.
+    """
+    policy = FAMILIES[family(data["spec"])].from_spec(data["spec"])
     policy.load_state_dict(data["state"])
     if sampler is not None:
         if not hasattr(policy, "use_sampler"):
             raise CheckpointError(f"sampler={sampler} applies to diffusion bases; this base is a "
-                                  f"{data['spec'].get('family', 'flow')!r} policy")
+                                  f"{family(data['spec'])!r} policy")
         policy.use_sampler(*sampler)
     return policy.eval().requires_grad_(False)
 
@@ -181,7 +186,7 @@ def load_policy(path: str | Path, *, task: str | None = None) -> ChunkGenerator:
 
     In eval mode, no grad.
     """
-    return _policy(read_checkpoint(path, kind="base", task=task))
+    return base_policy(read_checkpoint(path, kind="base", task=task))
 
 
 def resolve_base(path: str | Path, data: dict, base: str | Path | None = None) -> tuple[Path, dict]:
@@ -207,69 +212,3 @@ def resolve_base(path: str | Path, data: dict, base: str | Path | None = None) -
     if base_data["task"] != data["task"]:
         raise CheckpointError(f"{path} is for task {data['task']!r} but base {base} is for {base_data['task']!r}")
     return Path(base), base_data
-
-
-def load_actor(
-    path: str | Path,
-    *,
-    task: str | None = None,
-    base: str | Path | None = None,
-    rtc=None,
-    noise_key=None,
-    generator: torch.Generator | None = None,
-    noise_scale: float = 1.0,
-    sampler: tuple[str, int] | None = None,
-) -> GeneratorActor:
-    """Rebuilds the actor a checkpoint was trained as, in eval mode.
-
-    - ``base`` checkpoint: a :class:`~rapac_rl.policies.FlowActor` or
-      :class:`~rapac_rl.policies.DiffusionActor` (Naive), or with
-      ``rtc=RTCConfig(...)`` an :class:`~rapac_rl.baselines.RTCActor` on it;
-    - ``rapac``: a :class:`~rapac_rl.policies.RAPACActor` of its variant on its base;
-    - ``a2c2``: an :class:`~rapac_rl.baselines.A2C2Actor` (base chunks, plus ``correction()``).
-
-    Every actor has ``alignment`` (how the executor must install its chunks),
-    ``checkpoint`` (the file) and ``train_args`` (the training command's arguments, ``{}``
-    where the file has none). Wrap it in :class:`~rapac_rl.policies.ChunkActor` for rollouts.
-
-    Args:
-        path: the checkpoint.
-
-    Keyword Args:
-        task: if given, the checkpoint must be for this task.
-        base: for adapters, load onto this base file instead of the recorded one (it must
-            be the same base: same hash).
-        rtc: an :class:`~rapac_rl.baselines.RTCConfig` (base checkpoints only).
-        noise_key, generator, noise_scale: as :class:`~rapac_rl.policies.GeneratorActor`.
-        sampler: diffusion bases: ``(name, steps)`` replaces the sampler the checkpoint was
-            saved with (:meth:`~rapac_rl.policies.DiffusionPolicy.use_sampler`), e.g.
-            ``("ddpm", 100)``, the paper's.
-    """
-    data = read_checkpoint(path, task=task)
-    kind, keys = data["kind"], {"noise_key": noise_key, "generator": generator, "noise_scale": noise_scale}
-    if rtc is not None and kind != "base":
-        raise CheckpointError(f"RTC guides a base policy; {path} is a {kind!r} checkpoint")
-    if kind == "base":
-        if rtc is None:
-            actor = _family(data["spec"])[1](_policy(data, sampler), **keys)
-        else:
-            from rapac_rl.baselines.rtc import RTCActor
-
-            actor = RTCActor(_policy(data, sampler), rtc, **keys)
-    else:
-        _, base_data = resolve_base(path, data, base)
-        policy = _policy(base_data, sampler)
-        if kind == "rapac":
-            from rapac_rl.policies.rapac import RAPACActor, RAPACConfig
-
-            actor = RAPACActor(policy, RAPACConfig.from_dict(data["spec"]), **keys)
-            actor.load_pathway_state_dict(data["state"])
-        else:
-            from rapac_rl.baselines.a2c2 import A2C2Actor, A2C2Config, A2C2Head
-
-            head = A2C2Head(A2C2Config(**data["spec"]))
-            head.load_state_dict(data["state"])
-            actor = A2C2Actor(policy, head, **keys)
-    actor.checkpoint = str(path)
-    actor.train_args = data.get("train", {}).get("args", {})
-    return actor.eval().requires_grad_(False)

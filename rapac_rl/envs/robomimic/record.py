@@ -1,110 +1,25 @@
-"""Records scripted-expert demos of a RoboMimic task into robomimic's HDF5 layout.
-
-Episode ``k`` (counting kept and dropped ones) is seeded with ``seed + k``; the file keeps
-the next ``k`` in ``data.attrs["next_episode"]``, so rerunning the same command appends
-the missing demos after an interruption. Only successful episodes are kept unless
-``--keep-failures`` is given. See :mod:`rapac_rl.envs.robomimic.writer` for the layout.
-``--save-record`` also writes the file's action record (each demo's seed and actions,
-:mod:`rapac_rl.envs.robomimic.action_record`), and ``--from-record`` rebuilds the file
-from one by replaying it, bit for bit, instead of running the expert.
-
-Example:
-    python -m rapac_rl.envs.robomimic.record --task can --episodes 200 --out demos/can.hdf5
-"""
+"""``python -m rapac_rl.envs.robomimic.record --task can ...``: an alias of ``python -m rapac_rl.demos
+robomimic/can ...`` (:mod:`rapac_rl.cli.robomimic_demos`), kept for the scripts that call it."""
 
 from __future__ import annotations
 
-import argparse
-from pathlib import Path
+import sys
+
+PROG = "python -m rapac_rl.envs.robomimic.record"
 
 
-def episode_steps(rollout, obs_keys: list[str]) -> dict:
-    """The writer's arrays from a ``return_state`` rollout ``[T]`` of a RobomimicEnv."""
-    return dict(
-        obs={key: rollout[key].numpy() for key in obs_keys},
-        next_obs={key: rollout["next", key].numpy() for key in obs_keys},
-        actions=rollout["action"].numpy().astype("float64"),
-        rewards=rollout["next", "reward"][..., 0].numpy().astype("float64"),
-        states=rollout["sim_state"].numpy(),
-    )
+def main(argv: list[str] | None = None) -> int:
+    from rapac_rl.arguments import ArgumentParser
+    from rapac_rl.cli.demos import main as demos
+    from rapac_rl.envs.robomimic.tasks import TASKS
 
-
-def record(task: str, episodes: int, out: str | Path, seed: int = 0,
-           keep_failures: bool = False, max_attempts: int | None = None,
-           progress: bool = True) -> int:
-    """Appends expert demos to ``out`` until it holds ``episodes``; returns the count.
-
-    Stops early after ``max_attempts`` episodes in total (default ``4 * episodes``).
-    """
-    import torch
-
-    from rapac_rl.envs.robomimic import RobomimicEnv
-    from rapac_rl.envs.robomimic.action_record import write_run_attrs
-    from rapac_rl.envs.robomimic.writer import DemoWriter
-    from rapac_rl.experts.robomimic import make_expert, run_episode
-    from rapac_rl.progress import progress_bar
-
-    torch.set_num_threads(1)
-    env = RobomimicEnv(task, seed=seed, terminate_on_success=False, return_state=True)
-    expert = make_expert(env)
-    obs_keys = [key for key, _ in env.task_spec.obs_keys]
-    max_attempts = max_attempts or 4 * episodes
-    Path(out).parent.mkdir(parents=True, exist_ok=True)
-    with DemoWriter(out, env.env_args) as writer:
-        k = int(writer.data.attrs.get("next_episode", 0))
-        recorded = {key: writer.data.attrs[key] for key in ("task", "seed") if key in writer.data.attrs}
-        if len(writer) and recorded != {"task": task, "seed": seed}:
-            raise SystemExit(f"error: {out} holds demos of {recorded or 'an unnamed run'}, not task {task!r} with "
-                             f"--seed {seed}; use another --out")
-        write_run_attrs(writer, task, seed, k)
-        bar = progress_bar(episodes, f"{task} demos", initial=len(writer), disable=not progress)
-        while len(writer) < episodes and k < max_attempts:
-            ep = run_episode(env, expert, seed=seed + k)
-            if ep.success or keep_failures:
-                writer.add(episode_steps(ep.rollout, obs_keys),
-                           model_file=env.suite_env.sim.model.get_xml(),
-                           seed=seed + k, success=ep.success)
-                bar.update(1)
-            k += 1
-            write_run_attrs(writer, task, seed, k)
-        bar.close()
-        return len(writer)
-
-
-def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="python -m rapac_rl.envs.robomimic.record",
-                                     description=__doc__.split("\n")[0])
-    parser.add_argument("--task", required=True, choices=("can", "square", "transport"))
-    parser.add_argument("--episodes", type=int, help="demos to hold (default: 200, or all of --from-record)")
-    parser.add_argument("--out", type=Path, required=True, help="HDF5 file (appended)")
-    parser.add_argument("--seed", type=int, default=0,
-                        help="construction seed; episode k uses seed + k (default: %(default)s)")
-    parser.add_argument("--keep-failures", action="store_true", help="keep failed episodes too")
-    parser.add_argument("--max-attempts", type=int, default=None,
-                        help="episodes to try in total (default 4 x --episodes)")
-    parser.add_argument("--from-record", type=Path, metavar="NPZ",
-                        help="rebuild --out by replaying this action record instead of running the expert")
-    parser.add_argument("--save-record", type=Path, metavar="NPZ", help="afterwards, write --out's action record here")
-    parser.add_argument("--workers", type=int, default=1, help="--from-record: replay processes (default: %(default)s)")
-    args = parser.parse_args(argv)
-    if args.from_record:
-        from rapac_rl.envs.robomimic.action_record import load_action_record, replay_action_record
-
-        _, meta = load_action_record(args.from_record)
-        if meta["task"] != args.task:
-            raise SystemExit(f"error: {args.from_record} records {meta['task']!r}, not --task {args.task!r}")
-        try:
-            n = replay_action_record(args.from_record, args.out, workers=args.workers, first=args.episodes)
-        except RuntimeError as error:
-            raise SystemExit(f"error: {error}") from None
-    else:
-        n = record(args.task, args.episodes or 200, args.out, args.seed, args.keep_failures, args.max_attempts)
-    if args.save_record:
-        from rapac_rl.envs.robomimic.action_record import save_action_record
-
-        print(f"action record: {save_action_record(args.out, args.save_record)}")
-    print(f"{args.out}: {n} demos")
+    parser = ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0].replace("\n", " "),
+                            epilog="Every other flag as python -m rapac_rl.demos (--episodes, --out, --seed, "
+                            "--keep-failures, --max-attempts, --from-record, --save-record, --workers).")
+    parser.add_argument("--task", required=True, choices=TASKS)
+    known, rest = parser.parse_known_args(argv)
+    return demos([f"robomimic/{known.task}", *rest], prog=PROG)
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -1,0 +1,140 @@
+"""Kinetix demonstrations (``python -m rapac_rl.demos kinetix/<level>``): MPPI expert episodes
+in a memory-mapped TensorDict folder.
+
+Episodes are written in chunks (``--chunk`` episodes each); ``metadata.json`` is replaced
+atomically after every chunk and lists the finished episodes, so running the same command
+again after an interruption continues with the next unfinished episodes, with the same
+per-episode seeds. Load the result with :func:`rapac_rl.data.load_demos`. The format is
+described in :mod:`rapac_rl.data.demos`.
+
+The expert costs minutes to hours per level, so a finished folder can be kept as an
+action record (:mod:`rapac_rl.data.demo_records`, about 24 bytes per step) and rebuilt
+from it in seconds, bit for bit, with every episode's length and outcome checked:
+
+    python -m rapac_rl.demos kinetix/trampoline --episodes 200 --out data/demos/trampoline \
+        --save-record demo_records/kinetix/trampoline.npz
+    python -m rapac_rl.demos kinetix/trampoline --out data/demos/trampoline \
+        --from-record demo_records/kinetix/trampoline.npz
+
+Episodes the record lacks (``--episodes`` above its count) are recorded by the expert. The
+executed actions carry the Kinetix profile's action noise (:data:`rapac_rl.profiles.KINETIX`).
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from rapac_rl.arguments import fail
+from rapac_rl.profiles import KINETIX
+
+DEFAULT_CHUNK = 10
+"""Episodes per stored chunk."""
+
+
+def record_episodes(level: str, overrides: dict, seed: int, episodes: list[int],
+                    progress=None, replay: dict | None = None) -> dict[int, dict]:
+    """Runs the expert on ``episodes`` (ids) of ``level``; returns id -> per-step records.
+
+    Episodes in ``replay`` (id -> planned actions [steps, 6]) are replayed, not planned.
+    """
+    import torch
+
+    from rapac_rl.data.demo_records import RecordedActions
+    from rapac_rl.envs.kinetix import make_kinetix_env
+    from rapac_rl.experts import MPPIExpert, expert_config
+    from rapac_rl.experts.episodes import episode_seed, run_episode
+
+    torch.set_num_threads(1)
+    replay = replay or {}
+    env = make_kinetix_env(level, num_envs=1, action_noise=KINETIX.action_noise)
+    expert = None
+    out = {}
+    for episode in episodes:
+        if episode in replay:
+            planner = RecordedActions(replay[episode])
+        else:
+            expert = expert or MPPIExpert(env, expert_config(level, **overrides))
+            planner = expert
+        out[episode] = run_episode(env, planner, episode_seed(seed, episode), record=True).records
+        if progress is not None:
+            progress(out[episode])
+    return out
+
+
+def _check_replayed(records: dict[int, dict], recorded: dict) -> None:
+    for episode, rec in records.items():
+        want = (recorded["episode_steps"][str(episode)], recorded["episode_success"][str(episode)])
+        got = (len(rec["reward"]), bool(rec["success"][-1]))
+        if got != want:
+            raise fail(f"replayed episode {episode} ran {got[0]} steps, success {got[1]}; "
+                             f"the record says {want[0]} steps, success {want[1]}: the env or its "
+                             "seeding changed since the record was made")
+
+
+def record_kinetix(args: argparse.Namespace) -> None:
+    """Records (or replays) the episodes ``args`` (:func:`rapac_rl.cli.demos.parse_args`) ask for."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    from rapac_rl.data.demo_records import load_record, record_metadata, save_record
+    from rapac_rl.data.demos import add_chunk, finished_episodes, new_metadata, read_metadata
+    from rapac_rl.envs.kinetix import LEVELS
+    from rapac_rl.envs.kinetix.env import MAX_STEPS
+    from rapac_rl.experts import expert_config
+    from rapac_rl.progress import progress_bar
+
+    level = args.task.partition("/")[2]
+    if level not in LEVELS:
+        raise fail(f"unknown level {level!r}; expected one of {LEVELS}")
+    overrides = {k: getattr(args, k) for k in ("samples", "horizon") if getattr(args, k)}
+    expert = {"name": "mppi", "config": expert_config(level, **overrides).to_dict()}
+    replay, recorded = {}, None
+    if args.from_record:
+        replay, recorded = load_record(args.from_record)
+        if recorded["level"] != level:
+            raise fail(f"{args.from_record} records {recorded['level']}, not {level}")
+        if args.seed is not None and args.seed != recorded["seed"]:
+            raise fail(f"{args.from_record} records run seed {recorded['seed']}, not --seed {args.seed}")
+        fresh = record_metadata(recorded)
+    else:
+        fresh = new_metadata(level, args.seed or 0, KINETIX.demos.episodes, expert,
+                             action_noise=KINETIX.action_noise, max_steps=MAX_STEPS)
+    episodes = args.episodes or (len(replay) if replay else KINETIX.demos.episodes)
+    args.out.mkdir(parents=True, exist_ok=True)
+    meta = read_metadata(args.out) or fresh
+    if (meta["level"], meta["seed"], meta["expert"]) != (fresh["level"], fresh["seed"], fresh["expert"]):
+        raise fail(f"{args.out} holds demonstrations of another level, seed or expert "
+                   f"than {args.from_record or 'this command'}")
+    meta["episodes_requested"] = episodes
+    done = finished_episodes(meta)
+    todo = [e for e in range(episodes) if e not in done]
+    if meta["expert"] != expert and any(e not in replay for e in todo):
+        raise fail(f"episodes {[e for e in todo if e not in replay][:5]}... are not in "
+                   f"{args.from_record}, and its expert differs from this version's")
+    chunk = args.chunk or DEFAULT_CHUNK
+    chunks = [todo[i:i + chunk] for i in range(0, len(todo), chunk)]
+    bar = progress_bar(episodes, level, initial=len(done))
+
+    def finish(records: dict[int, dict]) -> None:
+        nonlocal meta
+        if recorded is not None:
+            _check_replayed({e: r for e, r in records.items() if e in replay}, recorded)
+        meta = add_chunk(args.out, meta, records)
+        bar.set_postfix(success=f"{meta['success_rate']:.3f}")
+
+    if args.workers <= 1:
+        for part in chunks:
+            finish(record_episodes(level, overrides, meta["seed"], part,
+                                   progress=lambda _: bar.update(1), replay=replay))
+    else:
+        with ProcessPoolExecutor(args.workers) as pool:
+            jobs = [pool.submit(record_episodes, level, overrides, meta["seed"], c, None,
+                                {e: replay[e] for e in c if e in replay}) for c in chunks]
+            for job in jobs:  # in order, so chunks are listed by episode id
+                records = job.result()
+                bar.update(len(records))
+                finish(records)
+    bar.close()
+    print(f"{meta['episodes']} episodes, {meta['steps']} steps, success rate "
+          f"{meta['success_rate']:.3f} -> {args.out}")
+    if args.save_record:
+        print(f"action record -> {save_record(args.out, args.save_record)}")

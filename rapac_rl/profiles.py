@@ -1,0 +1,174 @@
+"""One frozen profile per task family: every default a family's entry points use, each in one place.
+
+``python -m rapac_rl.train``, ``.eval``, ``.serve``, ``.demos``, ``.estimation_eval`` and
+``scripts/pipeline.sh`` (through ``python -m rapac_rl.cli.profile``) read these values; a
+flag or an environment variable overrides one for one run. The module imports nothing
+beyond the standard library, so ``--help`` can show the values without loading torch.
+
+Examples:
+    >>> p = profile("robomimic/can")
+    >>> (p.horizon, p.execute, p.max_delay, p.delays[-1], p.base_policy)
+    (16, 8, 7, 7, 'dit')
+    >>> profile("kinetix/catapult").base.lr, profile("robomimic/transport").sweep.base_bar_for("robomimic/transport")
+    (0.0003, 0.6)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+
+@dataclass(frozen=True)
+class Recipe:
+    """How ``python -m rapac_rl.train`` optimises one kind of training: AdamW, a linear
+    warm-up from 0, then a constant rate or a cosine decay to 0 at ``steps``."""
+
+    steps: int
+    batch_size: int
+    lr: float
+    weight_decay: float
+    warmup_steps: int
+    lr_schedule: str
+    """``"constant"`` or ``"cosine"``."""
+    ema: bool
+    """Keep an exponential moving average of the trained weights and save it."""
+
+
+@dataclass(frozen=True)
+class DemoSource:
+    """Where ``scripts/pipeline.sh`` keeps a family's demonstrations and how many ``python -m rapac_rl.demos`` records."""
+
+    root: str
+    """Folder of the demonstrations, one entry ``<task name><suffix>`` per task."""
+    suffix: str
+    """``""`` for a demonstrations folder (Kinetix), ``".hdf5"`` for a robomimic-layout file."""
+    episodes: int
+    """Demonstrations recorded by default."""
+    expert_workers: int | None
+    """Processes the expert runs in (``--workers`` without ``--from-record``); None: the expert runs in
+    this process only."""
+    replay_workers: int
+    """Processes an action record is replayed in (``--from-record``)."""
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """The defaults of ``scripts/pipeline.sh``'s evaluation of one task."""
+
+    episodes: int
+    """Episodes per cell."""
+    num_envs: int
+    """Env copies per collector worker."""
+    workers: int
+    """Collector processes per evaluation."""
+    export_to: str
+    """Where finished trainings are exported without their training state and evaluated from ("": nowhere)."""
+    base_bar: tuple[tuple[str, float], ...] = ()
+    """Per task: the delay-free success the base must reach before any pathway is trained."""
+
+    def base_bar_for(self, task: str) -> float | None:
+        """``task``'s bar, or None where the base is not checked."""
+        return dict(self.base_bar).get(task)
+
+
+@dataclass(frozen=True)
+class TaskProfile:
+    """The defaults of one task family (``kinetix``, ``robomimic``, ``gym``)."""
+
+    family: str
+    horizon: int
+    """Chunk length H."""
+    execute: int
+    """Steps between requests K."""
+    max_delay: int
+    """d_max: the largest delay RAPAC's pathway is trained for."""
+    delays: tuple[int, ...]
+    """The delays d evaluated by default (0..K)."""
+    action_noise: float
+    """Std of the noise on every executed action."""
+    noise_scale: float
+    """Scale of a learned policy's initial sampling noise (0: the deterministic chunk)."""
+    base_policy: str
+    """The base policy family: ``"flow"`` (flow MLP-Mixer) or ``"dit"`` (diffusion transformer)."""
+    base: Recipe
+    """How the base is trained."""
+    pathway: Recipe
+    """How the pathways on a frozen base (RAPAC's, A2C2's head) are trained."""
+    ablation: tuple[tuple[str, str], ...]
+    """The cumulative rows of the paper's Table I: (row label, method)."""
+    demos: DemoSource | None = None
+    """None: the family has no demonstrations command."""
+    sweep: Sweep | None = None
+    """None: ``scripts/pipeline.sh`` does not run the family."""
+
+
+_FLOW_BASE = Recipe(steps=8000, batch_size=256, lr=3e-4, weight_decay=1e-4, warmup_steps=0, lr_schedule="constant",
+                    ema=False)
+_LEARNED_ABLATION = (("Naive", "naive"), ("+ LoRA", "rapac-lora"), ("+ response-aligned target", "rapac-target"),
+                     ("+ pending-action sequence", "rapac"))
+
+KINETIX = TaskProfile(
+    family="kinetix", horizon=8, execute=4, max_delay=4, delays=(0, 1, 2, 3, 4),
+    action_noise=0.1,  # RTC's
+    noise_scale=0.0,  # the MPPI demonstrations vary from plan to plan: the base fails levels at scale 1
+    # that it solves at 0 (docs/results/kinetix.md, "Sampling noise")
+    base_policy="flow", base=_FLOW_BASE,
+    pathway=Recipe(steps=6000, batch_size=256, lr=3e-4, weight_decay=1e-4, warmup_steps=0, lr_schedule="constant",
+                   ema=False),
+    ablation=_LEARNED_ABLATION,
+    demos=DemoSource(root="data/demos", suffix="", episodes=500, expert_workers=1, replay_workers=1),
+    sweep=Sweep(episodes=100, num_envs=25, workers=1, export_to=""),
+)
+ROBOMIMIC = TaskProfile(
+    family="robomimic", horizon=16, execute=8, max_delay=7, delays=tuple(range(8)), action_noise=0.0, noise_scale=1.0,
+    base_policy="dit",
+    # Diffusion Policy's 1e-4 / 256 / 500 is far from done in a CPU's budget (docs/results/robomimic.md)
+    base=Recipe(steps=10_000, batch_size=128, lr=5e-4, weight_decay=1e-3, warmup_steps=250, lr_schedule="cosine",
+                ema=True),
+    pathway=Recipe(steps=1500, batch_size=256, lr=1e-4, weight_decay=1e-3, warmup_steps=500, lr_schedule="cosine",
+                   ema=True),
+    ablation=_LEARNED_ABLATION,
+    demos=DemoSource(root="data/robomimic", suffix=".hdf5", episodes=200, expert_workers=None, replay_workers=2),
+    sweep=Sweep(episodes=50, num_envs=5, workers=2, export_to="pretrained",
+                base_bar=(("robomimic/can", 0.8), ("robomimic/square", 0.8), ("robomimic/transport", 0.6))),
+)
+GYM = TaskProfile(
+    family="gym", horizon=8, execute=4, max_delay=4, delays=(0, 1, 2, 3, 4), action_noise=0.3, noise_scale=1.0,
+    base_policy="flow", base=_FLOW_BASE, pathway=KINETIX.pathway,
+    ablation=(("Naive", "naive"), ("+ response-aligned target", "response-blind"),
+              ("+ pending-action sequence", "pending-aware")),
+)
+
+PROFILES: dict[str, TaskProfile] = {p.family: p for p in (KINETIX, ROBOMIMIC, GYM)}
+
+
+def profile(task: str) -> TaskProfile:
+    """The profile of ``task``'s family (``"kinetix/cartpole_thrust"`` -> :data:`KINETIX`)."""
+    family = task.partition("/")[0]
+    if family not in PROFILES:
+        raise ValueError(f"no task family {family!r} in task {task!r}; families: {', '.join(PROFILES)}")
+    return PROFILES[family]
+
+
+def profile_field(task: str, name: str) -> object:
+    """A field of ``task``'s profile by its dotted name (``"base.lr"``, ``"sweep.episodes"``);
+    ``"sweep.base_bar"`` is the task's own bar (None where it has none)."""
+    value: object = profile(task)
+    parts = name.split(".")
+    for depth, part in enumerate(parts):
+        if value is None:
+            raise ValueError(f"the {profile(task).family} profile has no {'.'.join(parts[:depth])} settings")
+        if part not in {f.name for f in fields(value)}:
+            raise ValueError(f"no profile field {name!r}; fields: {', '.join(field_names())}")
+        value = getattr(value, part)
+    return profile(task).sweep.base_bar_for(task) if name == "sweep.base_bar" else value
+
+
+def field_names(value: object = KINETIX, prefix: str = "") -> list[str]:
+    """Every dotted field name of a profile (``family``, ..., ``base.lr``, ..., ``sweep.base_bar``)."""
+    names = []
+    for f in fields(value):
+        inner = getattr(value, f.name)
+        names += field_names(inner, f"{prefix}{f.name}.") if hasattr(inner, "__dataclass_fields__") \
+            else [prefix + f.name]
+    return names

@@ -31,11 +31,9 @@ LAYERS: list[set[str]] = [
     {"remote"},
 ]
 
-#: Known upward imports that other parts of the redesign remove: (importing module, imported unit).
-PENDING: set[tuple[str, str]] = {
-    ("rapac_rl.policies.checkpoint", "baselines"),  # the method registry moves the adapters' loading
-    ("rapac_rl.envs.robomimic.record", "experts"),  # the command moves with the other commands
-}
+#: Old ``python -m`` paths kept as thin aliases of a command in ``rapac_rl.cli`` (scripts call
+#: them): they belong to the top layer wherever they sit, and run a command of ``rapac_rl.cli``.
+COMMAND_ALIASES: set[str] = {"rapac_rl.envs.robomimic.record"}
 
 
 def _layer(unit: str) -> int:
@@ -76,7 +74,7 @@ def upward_imports() -> list[tuple[str, str, int]]:
     for path in sorted(PACKAGE.rglob("*.py")):
         module = _module_name(path)
         unit = _unit(module)
-        if unit is None:
+        if unit is None or module in COMMAND_ALIASES:
             continue
         for name, line in _imports(path):
             target = _unit(name)
@@ -86,14 +84,14 @@ def upward_imports() -> list[tuple[str, str, int]]:
 
 
 def test_the_library_imports_only_downward():
-    bad = [f"{module} (line {line}) imports {name}" for module, name, line in upward_imports()
-           if (module, _unit(name)) not in PENDING]
+    bad = [f"{module} (line {line}) imports {name}" for module, name, line in upward_imports()]
     assert not bad, "imports from a higher layer (see LAYERS):\n" + "\n".join(bad)
 
 
-def test_pending_exceptions_are_still_needed():
-    left = {(module, _unit(name)) for module, name, _ in upward_imports()}
-    assert not PENDING - left, f"no longer imported, remove from PENDING: {sorted(PENDING - left)}"
+def test_command_aliases_run_a_command():
+    for module in COMMAND_ALIASES:
+        path = PACKAGE.parent / (module.replace(".", "/") + ".py")
+        assert "cli" in {_unit(name) for name, _ in _imports(path)}, module
 
 
 def test_every_library_folder_has_a_layer():

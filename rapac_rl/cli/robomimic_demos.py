@@ -21,18 +21,8 @@ import argparse
 from pathlib import Path
 
 from rapac_rl.arguments import fail
+from rapac_rl.envs.robomimic.record import episode_steps
 from rapac_rl.profiles import ROBOMIMIC
-
-
-def episode_steps(rollout, obs_keys: list[str]) -> dict:
-    """The writer's arrays from a ``return_state`` rollout ``[T]`` of a RobomimicEnv."""
-    return dict(
-        obs={key: rollout[key].numpy() for key in obs_keys},
-        next_obs={key: rollout["next", key].numpy() for key in obs_keys},
-        actions=rollout["action"].numpy().astype("float64"),
-        rewards=rollout["next", "reward"][..., 0].numpy().astype("float64"),
-        states=rollout["sim_state"].numpy(),
-    )
 
 
 def record(task: str, episodes: int, out: str | Path, seed: int = 0,

@@ -38,13 +38,15 @@ from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
 from rapac_rl.arguments import ArgumentParser, non_negative_float, non_negative_int, one_line_errors, positive_int
+from rapac_rl.profiles import Recipe
 
 PROG = "python -m rapac_rl.train"
 
 
 @dataclass(frozen=True)
-class TrainConfig:
-    """The resolved configuration of one training run, as its checkpoints store it (``train.args``).
+class TrainConfig(Recipe):
+    """The resolved configuration of one training run, as its checkpoints store it (``train.args``):
+    the optimiser :class:`~rapac_rl.profiles.Recipe` and what the run trains, on what, and how it logs.
 
     :func:`resolve_config` fills every setting the command line leaves out from the task
     family's :class:`~rapac_rl.profiles.TaskProfile`.
@@ -73,13 +75,6 @@ class TrainConfig:
     size: str
     horizon: int
     max_delay: int
-    ema: bool
-    steps: int
-    batch_size: int
-    lr: float
-    weight_decay: float
-    warmup_steps: int
-    lr_schedule: str
     seed: int
     save_every: int
     save_minutes: float

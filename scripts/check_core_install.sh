@@ -5,11 +5,13 @@
 # Usage: scripts/check_core_install.sh [VENV_DIR]   (default: a fresh temporary folder)
 set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
-venv="${1:-$(mktemp -d)/core-venv}"
+work="$(mktemp -d)"
+venv="${1:-$work/core-venv}"
+git -C "$root" archive --prefix=src/ HEAD | tar -x -C "$work"  # the committed tree; the build stays out of the checkout
 python -m venv "$venv"
 "$venv/bin/pip" install -q torch==2.13.0
-"$venv/bin/pip" install -q "$root"
-cd "$(mktemp -d)"  # away from the checkout: import the installed package
+"$venv/bin/pip" install -q "$work/src"
+cd "$work"  # away from the checkout: import the installed package
 "$venv/bin/python" - <<'PY'
 import sys
 

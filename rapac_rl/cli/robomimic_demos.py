@@ -21,7 +21,6 @@ import argparse
 from pathlib import Path
 
 from rapac_rl.arguments import fail
-from rapac_rl.envs.robomimic.record import episode_steps
 from rapac_rl.profiles import ROBOMIMIC
 
 

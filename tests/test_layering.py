@@ -31,6 +31,9 @@ LAYERS: list[set[str]] = [
     {"remote"},
 ]
 
+#: Folders of the top layer: the commands and the method registry (whose methods name their training jobs).
+TOP_FOLDERS = {"cli", "methods"}
+
 #: Old ``python -m`` paths kept as thin aliases of a command in ``rapac_rl.cli`` (scripts call
 #: them): they belong to the top layer wherever they sit, and run a command of ``rapac_rl.cli``.
 COMMAND_ALIASES: set[str] = {"rapac_rl.envs.robomimic.record"}
@@ -96,7 +99,7 @@ def test_command_aliases_run_a_command():
 
 def test_every_library_folder_has_a_layer():
     folders = {p.name for p in PACKAGE.iterdir() if (p / "__init__.py").exists()}
-    assert folders <= set().union(*LAYERS) | {"cli"}, folders - set().union(*LAYERS)
+    assert folders <= set().union(*LAYERS) | TOP_FOLDERS, folders - set().union(*LAYERS) - TOP_FOLDERS
 
 
 @pytest.mark.parametrize("source, expected", [

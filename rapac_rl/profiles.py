@@ -96,6 +96,8 @@ class TaskProfile:
     """How the pathways on a frozen base (RAPAC's, A2C2's head) are trained."""
     ablation: tuple[tuple[str, str], ...]
     """The cumulative rows of the paper's Table I: (row label, method)."""
+    quaternion_features: bool = False
+    """The base encodes the observation's quaternions sign-free (:func:`~rapac_rl.policies.normalizer.rotation_6d`)."""
     demos: DemoSource | None = None
     """None: the family has no demonstrations command."""
     sweep: Sweep | None = None
@@ -128,6 +130,9 @@ ROBOMIMIC = TaskProfile(
     pathway=Recipe(steps=1500, batch_size=256, lr=1e-4, weight_decay=1e-3, warmup_steps=500, lr_schedule="cosine",
                    ema=True),
     ablation=_LEARNED_ABLATION,
+    # robosuite's quaternions have w >= 0, so the nut's (w near 0) flips sign between steps: Square's base
+    # fits its demonstrations only sign-free (docs/results/robomimic.md, "Square's base")
+    quaternion_features=True,
     demos=DemoSource(root="data/robomimic", suffix=".hdf5", episodes=200, expert_workers=None, replay_workers=2),
     sweep=Sweep(episodes=50, num_envs=5, workers=2, export_to="pretrained",
                 base_bar=(("robomimic/can", 0.8), ("robomimic/square", 0.8), ("robomimic/transport", 0.6))),

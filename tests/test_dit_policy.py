@@ -3,6 +3,7 @@
 import subprocess
 import sys
 
+import pytest
 import torch
 from tensordict import TensorDict
 
@@ -97,6 +98,32 @@ def test_named_sizes_spec_round_trip_and_paper_counts():
     assert report["encoder"] == (8 * 256 + 256) + (256 * 256 + 256) + 7 * 256
     rebuilt = DiffusionPolicy.from_spec(cpu.spec())
     assert rebuilt.spec() == cpu.spec() and rebuilt.config == cpu.config
+    assert "obs_quaternions" not in cpu.spec()  # the specs (and hashes) of bases saved before the option
+
+
+def test_quaternion_features_are_sign_free_and_round_trip():
+    from rapac_rl.policies.normalizer import Normalizer
+
+    torch.manual_seed(0)
+    obs = torch.randn(50, 2, 9)
+    obs[..., 2:6] = torch.nn.functional.normalize(obs[..., 2:6], dim=-1)
+    policy = DiffusionPolicy(DiTConfig(obs_dim=9, action_dim=2, horizon=4, n_layer=1, n_emb=32), obs_quaternions=(2,))
+    policy.fit_normalizers(obs, torch.rand(50, 2))
+    assert policy.config.obs_dim == 11 and policy.net.cond_obs_emb.in_features == 11
+    flipped = obs.clone()
+    flipped[..., 2:6] *= -1
+    assert torch.allclose(policy.obs_norm.normalize(obs), policy.obs_norm.normalize(flipped), atol=1e-6)
+    assert torch.equal(policy.obs_norm.normalize(obs)[..., :2], Normalizer(2).fit(obs[..., :2]).normalize(obs[..., :2]))
+    rebuilt = DiffusionPolicy.from_spec(policy.spec())
+    rebuilt.load_state_dict(policy.state_dict())
+    assert rebuilt.spec()["obs_quaternions"] == [2] and rebuilt.spec()["net"]["obs_dim"] == 9
+    noise = torch.randn(3, 4, 2)
+    x = policy.obs_norm.normalize(obs[:3])
+    assert torch.equal(policy.eval().sample(x, noise), rebuilt.eval().sample(rebuilt.obs_norm.normalize(obs[:3]), noise))
+    with pytest.raises(ValueError, match=r"quaternions=\(7,\)"):
+        Normalizer(9, quaternions=(7,))
+    with pytest.raises(ValueError, match="no inverse"):
+        policy.obs_norm.denormalize(x)
 
 
 def test_actor_reads_the_history_and_writes_denormalized_chunks():

@@ -73,6 +73,8 @@ class TrainConfig(Recipe):
     """RAPAC: the variant its training fixes."""
     policy: str
     size: str
+    quaternion_features: bool | None
+    """Base: encode the observation's quaternions sign-free (RoboMimic's layout says where they are)."""
     horizon: int
     max_delay: int
     seed: int
@@ -133,6 +135,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--size", default="cpu", choices=("cpu", "paper"),
                         help="base: model size; 'paper' is RTC's 4 x 256 mixer (about 3M parameters) or Diffusion "
                         "Policy's 8 x 256 transformer with 100 DDPM steps (cpu: 4 x 128, 10 DDIM steps)")
+    parser.add_argument("--quaternion-features", action=argparse.BooleanOptionalAction,
+                        help="base (diffusion transformer on RoboMimic): normalize the observation's quaternions "
+                        "as rotation-matrix columns, the same for q and -q (default: the task family's)")
     parser.add_argument("--horizon", type=int, help="base: chunk length H (default: the task family's)")
     parser.add_argument("--max-delay", type=int, help="rapac: d_max (default: the task family's)")
     parser.add_argument("--ema", action=argparse.BooleanOptionalAction,
@@ -198,7 +203,8 @@ def resolve_config(args: argparse.Namespace) -> TrainConfig:
     recipe = family.pathway if training.needs_base else family.base
     defaults = {"policy": family.base_policy, "horizon": family.horizon, "max_delay": family.max_delay,
                 **{f.name: getattr(recipe, f.name) for f in fields(recipe)},
-                "noise_scale": family.noise_scale if "noise_scale" in training.options else None}
+                "noise_scale": family.noise_scale if "noise_scale" in training.options else None,
+                "quaternion_features": family.quaternion_features if "quaternion_features" in training.options else None}
     given = {f.name: getattr(args, f.name) for f in fields(TrainConfig) if f.name not in ("method", "variant")}
     resolved = {k: defaults[k] if v is None and k in defaults else v for k, v in given.items()}
     return TrainConfig(method=name, variant=training.fixed.get("variant"), **resolved)

@@ -5,12 +5,16 @@ picks a file's keys and task from its ``env_args``, and the robosuite env
 (:mod:`rapac_rl.envs.robomimic.tasks`) builds ``"observation"`` from the same keys in the
 same order: ``object`` (robosuite's object-state) first, then each robot's eef position,
 eef quaternion and gripper qpos, as Diffusion Policy's robomimic configs list them.
+``quaternions`` are where the (x, y, z, w) quaternions start in that observation (robosuite
+1.5's object-state order), for policies that encode them sign-free.
 
 Example:
     >>> LOW_DIM["transport"].obs_keys[:2], LOW_DIM["transport"].obs_dim
     ((('object', 41), ('robot0_eef_pos', 3)), 59)
     >>> task_of_env("PickPlaceCan")
     'can'
+    >>> LOW_DIM["square"].quaternions
+    (3, 10, 17)
 """
 
 from __future__ import annotations
@@ -28,6 +32,8 @@ class LowDimLayout:
     env_name: str
     robots: int
     object_dim: int
+    object_quaternions: tuple[int, ...]
+    """Start indices of the quaternions within the object-state."""
 
     @property
     def obs_keys(self) -> tuple[tuple[str, int], ...]:
@@ -39,11 +45,19 @@ class LowDimLayout:
     def obs_dim(self) -> int:
         return sum(size for _, size in self.obs_keys)
 
+    @property
+    def quaternions(self) -> tuple[int, ...]:
+        """Start indices of every quaternion in ``"observation"``: the object-state's, then each arm's eef_quat."""
+        arm = sum(size for _, size in ROBOT_KEYS)
+        return (*self.object_quaternions, *(self.object_dim + r * arm + 3 for r in range(self.robots)))
+
 
 LOW_DIM: dict[str, LowDimLayout] = {
-    "can": LowDimLayout("PickPlaceCan", robots=1, object_dim=14),
-    "square": LowDimLayout("NutAssemblySquare", robots=1, object_dim=14),
-    "transport": LowDimLayout("TwoArmTransport", robots=2, object_dim=41),
+    # object-state: the object's position and quaternion relative to the eef, then in the world
+    "can": LowDimLayout("PickPlaceCan", robots=1, object_dim=14, object_quaternions=(3, 10)),
+    "square": LowDimLayout("NutAssemblySquare", robots=1, object_dim=14, object_quaternions=(3, 10)),
+    # object-state: payload, trash and lid-handle poses first, then positions and flags only
+    "transport": LowDimLayout("TwoArmTransport", robots=2, object_dim=41, object_quaternions=(3, 10, 17)),
 }
 
 

@@ -23,10 +23,15 @@ def base_job(config: TrainConfig, demos, generator) -> Job:
 
     dims = {"obs_dim": demos["observation"].shape[-1], "action_dim": demos["action"].shape[-1],
             "horizon": config.horizon}
+    if config.quaternion_features and config.policy != "dit":
+        raise ValueError(f"--quaternion-features applies to diffusion-transformer bases, not --policy {config.policy}")
     if config.policy == "dit":
-        policy = DiffusionPolicy.named(config.size, **dims)
+        quaternions = observation_quaternions(config.task) if config.quaternion_features else ()
+        policy = DiffusionPolicy.named(config.size, obs_quaternions=quaternions, **dims)
         s = policy.schedule
         name = f"diffusion transformer '{config.size}' ({s.sampler.upper()}, {s.inference_steps} steps)"
+        if quaternions:
+            name += f", quaternions at {list(quaternions)} sign-free"
     else:
         policy, name = FlowPolicy(FlowMixerConfig.named(config.size, **dims)), f"flow mixer '{config.size}'"
     policy.fit_normalizers(demos["observation"], demos["action"])
@@ -36,6 +41,16 @@ def base_job(config: TrainConfig, demos, generator) -> Job:
     return Job(policy, list(policy.parameters()), buffer,
                lambda batch: policy.loss(batch["observation"], batch["target", "actions"], generator=generator),
                policy.spec(), policy.state_dict, policy.load_state_dict)
+
+
+def observation_quaternions(task: str) -> tuple[int, ...]:
+    """Where ``task``'s observation holds quaternions (its RoboMimic low-dim layout)."""
+    from rapac_rl.data.robomimic_low_dim import LOW_DIM
+
+    family, _, name = task.partition("/")
+    if family != "robomimic" or name not in LOW_DIM:
+        raise ValueError(f"--quaternion-features needs a RoboMimic task's observation layout; {task!r} has none")
+    return LOW_DIM[name].quaternions
 
 
 def base_actor(data: dict, policy: ChunkGenerator, **keys) -> GeneratorActor:
@@ -49,4 +64,4 @@ def base_actor(data: dict, policy: ChunkGenerator, **keys) -> GeneratorActor:
 
 BASE = register_training("base", Training(
     kind="base", description="the delay-free base policy, by behaviour cloning", job=base_job, actor=base_actor,
-    needs_base=False))
+    needs_base=False, options=("quaternion_features",)))

@@ -68,7 +68,10 @@ class DiffusionPolicy(nn.Module):
     ``inference_steps`` from the given noise; DDPM's per-step noise comes from
     ``generator``. Observations ``[*B, To, O]`` (oldest first) and actions are normalized
     with the normalizers it carries, both ``"minmax"`` by default, as Diffusion Policy does
-    (fit them on the demonstrations before training). RAPAC's ``condition`` is the
+    (fit them on the demonstrations before training); ``obs_quaternions`` (start indices in the
+    observation) are normalized as their sign-free rotation features
+    (:func:`~rapac_rl.policies.normalizer.rotation_6d`), so ``config.obs_dim`` is the network's
+    input width, two more per quaternion than the observation's. RAPAC's ``condition`` is the
     :class:`~rapac_rl.policies.PendingTokenEncoder`'s ``(tokens, mask)``, appended to the
     transformer's condition memory.
 
@@ -90,17 +93,18 @@ class DiffusionPolicy(nn.Module):
     lora_targets = DIT_LINEARS
 
     def __init__(self, config: DiTConfig, schedule: NoiseSchedule | None = None, obs_mode: str = "minmax",
-                 action_mode: str = "minmax"):
+                 action_mode: str = "minmax", obs_quaternions: tuple[int, ...] = ()):
         super().__init__()
-        self.config, self.schedule = config, schedule or NoiseSchedule()
-        self.net = DiffusionTransformer(config)
-        self.obs_norm = Normalizer(config.obs_dim, obs_mode)
+        self.schedule = schedule or NoiseSchedule()
+        self.obs_norm = Normalizer(config.obs_dim, obs_mode, quaternions=obs_quaternions)
+        self.config = config.replace(obs_dim=self.obs_norm.out_size)
+        self.net = DiffusionTransformer(self.config)
         self.action_norm = Normalizer(config.action_dim, action_mode)
 
     @classmethod
-    def named(cls, size: str, **fields) -> DiffusionPolicy:
+    def named(cls, size: str, obs_quaternions: tuple[int, ...] = (), **fields) -> DiffusionPolicy:
         """The policy of a named size: :data:`~rapac_rl.policies.dit.DIT_SIZES` with its :data:`SIZE_SAMPLERS` sampler."""
-        return cls(DiTConfig.named(size, **fields), NoiseSchedule(**SIZE_SAMPLERS[size]))
+        return cls(DiTConfig.named(size, **fields), NoiseSchedule(**SIZE_SAMPLERS[size]), obs_quaternions=obs_quaternions)
 
     @property
     def obs_horizon(self) -> int:
@@ -173,12 +177,16 @@ class DiffusionPolicy(nn.Module):
 
     def spec(self) -> dict:
         """The constructor arguments (JSON-able), as checkpoints store them."""
-        return {"family": self.family, "net": self.config.to_dict(), "schedule": self.schedule.to_dict(),
-                "obs_mode": self.obs_norm.mode, "action_mode": self.action_norm.mode}
+        quaternions = self.obs_norm.quaternions
+        net = self.config.replace(obs_dim=self.obs_norm.size).to_dict()
+        return {"family": self.family, "net": net, "schedule": self.schedule.to_dict(),
+                "obs_mode": self.obs_norm.mode, "action_mode": self.action_norm.mode,
+                **({"obs_quaternions": list(quaternions)} if quaternions else {})}
 
     @classmethod
     def from_spec(cls, spec: dict) -> DiffusionPolicy:
-        return cls(DiTConfig(**spec["net"]), NoiseSchedule(**spec["schedule"]), spec["obs_mode"], spec["action_mode"])
+        return cls(DiTConfig(**spec["net"]), NoiseSchedule(**spec["schedule"]), spec["obs_mode"], spec["action_mode"],
+                   tuple(spec.get("obs_quaternions", ())))
 
 
 def _memory(condition: tuple[torch.Tensor, torch.Tensor] | None) -> tuple:

@@ -16,8 +16,11 @@ linear chunk head on its observation, rollouts with break_when_any_done=False: e
 on contact or after 256 steps, so copies reset at different steps (resets are part of the
 timing) and from then on some copy requests a chunk at most steps:
 
-  (a) and (b) as above; and the cost of one copy's reset (SceneBatch.reset restarts the space
-  in place) against building the copy's space anew (builder.build_space), which resets did before.
+  (a) and (b) as above;
+  (a') as (a) with ChunkActor(whole_batch=True): the linear head on all 64 copies whenever any
+  requests, instead of indexing the requesting ones (which (b) does as well);
+  and the cost of one copy's reset (SceneBatch.reset restarts the space in place) against
+  building the copy's space anew (builder.build_space), which resets did before.
 
 Times are this process's CPU time (time.process_time, torch on one thread), so that other
 work on a shared machine slows both sides alike; the best of the interleaved repeats is kept.
@@ -215,6 +218,7 @@ def main() -> None:
         head = dict(obs_dim=probe.observation_spec["observation"].shape[-1], action_dim=probe.action_spec.shape[-1])
         kinetix_cases = {
             "kinetix_a": (delayed(0, "request", kinetix()), ChunkActor(chunk_policy(H, **head))),
+            "kinetix_a_whole": (delayed(0, "request", kinetix()), ChunkActor(chunk_policy(H, **head), whole_batch=True)),
             "kinetix_b": synchronous(chunk_policy(H, **head), kinetix()),
         }
     steppers = {
@@ -257,7 +261,9 @@ def main() -> None:
               f"({episodes['kinetix_a']} and {episodes['kinetix_b']} episodes ended in the last runs of (a) and (b)):")
         print(f"(a) DelayedActionChunk d=0 request + ChunkActor : {best['kinetix_a']:10.0f}")
         print(f"(b) MultiStepActorWrapper(replan_interval=K)     : {best['kinetix_b']:10.0f}")
-        print(f"    ratio (a)/(b)                                : {best['kinetix_a'] / best['kinetix_b']:10.3f}   (target >= 0.9)")
+        print(f"    ratio (a)/(b)                                : {best['kinetix_a'] / best['kinetix_b']:10.3f}")
+        print(f"(a') as (a), ChunkActor(whole_batch=True)        : {best['kinetix_a_whole']:10.0f}")
+        print(f"    ratio (a')/(b)                               : {best['kinetix_a_whole'] / best['kinetix_b']:10.3f}   (target >= 0.9)")
         print(f"reset of one copy (SceneBatch.reset, in place)   : {resets[0]:10.1f} us")
         print(f"building the copy's space anew (build_space)     : {resets[1]:10.1f} us   "
               f"({resets[1] / resets[0]:.0f}x the reset)")

@@ -36,6 +36,16 @@ def test_chunk_actor_calls_only_requesting_rows():
     assert calls == [3, 1], "no request, no call"
 
 
+def test_whole_batch_runs_every_row_when_any_requests_and_none_when_none_do():
+    calls = []
+    actor = ChunkActor(counting_module(calls), whole_batch=True)
+    out = actor(td([False, True, False]))
+    assert calls == [3]
+    assert out["action_chunk"][:, 0, 0].tolist() == [0.0, 1.0, 2.0]  # the module's chunks on every row
+    out = actor(td([False, False, False]))
+    assert calls == [3] and not out["action_chunk"].any()
+
+
 def test_chunk_actor_hands_the_requested_rows_of_the_declared_inputs():
     seen = []
 

@@ -18,11 +18,18 @@ class ChunkActor(TensorDictModuleBase):
     of those rows holding its ``in_keys`` (the entries it declares it reads, those present);
     where all do, it gets the whole tensordict.
 
+    With ``whole_batch=True`` the module runs on the whole tensordict whenever any row
+    requests, and the rows without a request keep what it wrote there. That is cheaper
+    where the module's cost hardly grows with the batch (a linear chunk head): indexing
+    the requested rows then costs more than the rows it saves. A stochastic module draws
+    its noise for every row then, so its chunks differ from those of the default.
+
     Args:
         module: a tensordict module that writes ``"action_chunk"`` (and possibly more keys).
 
     Keyword Args:
         request_key: the executor's request flag. Defaults to ``"request"``.
+        whole_batch: run the module on every row when any requests. Defaults to False.
 
     Examples:
         >>> import torch
@@ -41,21 +48,22 @@ class ChunkActor(TensorDictModuleBase):
         ([1.0, 0.0, 1.0, 0.0], [2])
     """
 
-    def __init__(self, module: TensorDictModuleBase, *, request_key: NestedKey = "request"):
+    def __init__(self, module: TensorDictModuleBase, *, request_key: NestedKey = "request", whole_batch: bool = False):
         super().__init__()
         self.module = module
         self.request_key = request_key
+        self.whole_batch = whole_batch
         self.in_keys = [*module.in_keys, request_key]
         self.out_keys = list(module.out_keys)
         self._out_shapes: dict[NestedKey, tuple[torch.Size, torch.dtype]] = {}
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         request = tensordict.get(self.request_key).reshape(tensordict.shape)
-        if request.all():
+        answering = bool(request.any())
+        if answering and (self.whole_batch or request.all()):
             out = self.module(tensordict)
             self._remember_shapes(out, out.ndim)
             return out
-        answering = bool(request.any())
         if answering:
             answered = self.module(self._requested_rows(tensordict, request))
             self._remember_shapes(answered, 1)

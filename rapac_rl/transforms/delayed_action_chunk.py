@@ -409,7 +409,7 @@ class DelayedActionChunk(SeededTransform):
                 f"{self.chunk_key!r} has shape {tuple(chunk.shape)}, expected {expected} "
                 f"(batch, horizon={self.horizon}, action dim={ref.shape[-1]})"
             )
-        if not torch.isfinite(chunk).all():
+        if not chunk.sum().isfinite():  # one reduction; a NaN or inf anywhere makes the sum non-finite
             bad = ~torch.isfinite(chunk).flatten(-2).all(-1) & request.squeeze(-1)
             if bad.any():
                 where = "" if bad.ndim == 0 else f" at env indices {_indices(bad)}"

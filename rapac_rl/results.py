@@ -54,8 +54,9 @@ def identity_field(record: dict, name: str):
 def differences(stored: dict, wanted: dict) -> list[str]:
     """The identity entries in which a stored record differs from the wanted cell ([] = the same cell).
 
-    A record older than checkpoint hashes (no ``checkpoints``) is compared on the checkpoint
-    file it names; one of an older protocol counts as current on the tasks where that
+    Checkpoints are compared on their hashes alone (a cell recorded in another checkout
+    names them by other paths); a record older than checkpoint hashes (no ``checkpoints``)
+    is compared on the checkpoint file it names; one of an older protocol counts as current on the tasks where that
     protocol gave the same numbers (:data:`SAME_AS_CURRENT`).
     """
     differ = []
@@ -63,6 +64,8 @@ def differences(stored: dict, wanted: dict) -> list[str]:
         have, want = identity_field(stored, name), identity_field(wanted, name)
         if name == "checkpoints" and have is None:
             have, want = stored.get("checkpoint"), wanted.get("checkpoint")
+        elif name == "checkpoints":  # the files' contents decide, not where a checkout keeps them
+            have, want = sorted(have.values()), sorted(want.values())
         if name == "protocol" and stored["task"].startswith(SAME_AS_CURRENT.get(have, ())):
             have = want
         if have != want:

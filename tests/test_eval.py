@@ -51,6 +51,15 @@ def test_result_store_replaces_a_cell_and_summary_averages_tasks_within_seed(tmp
     assert summary[("a", "m", 0)]["seeds"] == 2
 
 
+def test_a_cell_of_another_checkout_is_reused_on_its_checkpoints_hashes(tmp_path):
+    store = ResultStore(tmp_path / "r.json")
+    there = {"/elsewhere/pretrained/t/seed0/rapac/../base/final.pt": "b" * 64, "pretrained/t/seed0/rapac/final.pt": "a" * 64}
+    store.add(cell(checkpoints=there, success_rate=0.5))
+    here = {"pretrained/t/seed0/rapac/final.pt": "a" * 64, "pretrained/t/seed0/base/final.pt": "b" * 64}
+    assert store.find(cell(checkpoints=here))["success_rate"] == 0.5
+    assert store.find(cell(checkpoints=here | {"pretrained/t/seed0/base/final.pt": "c" * 64})) is None
+
+
 def test_two_sweeps_sharing_a_store_keep_each_others_records(tmp_path):
     first, second = ResultStore(tmp_path / "r.json"), ResultStore(tmp_path / "r.json")
     first.add(cell(task="a", success_rate=1.0))

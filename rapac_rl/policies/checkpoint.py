@@ -197,7 +197,7 @@ def resolve_base(path: str | Path, data: dict, base: str | Path | None = None) -
     """
     ref = data["base"]
     if base is None:
-        candidates = [Path(path).resolve().parent / ref["relpath"], Path(ref["path"])]
+        candidates = [Path(os.path.normpath(Path(path).parent / ref["relpath"])), Path(ref["path"])]
         found = [c for c in candidates if c.exists()]
         if not found:
             raise FileNotFoundError(

@@ -131,13 +131,15 @@ def format_table(rows: list[dict], models: dict, chosen: dict, methods: list[str
 
 def plot(rows: list[dict], models: dict, chosen: dict, methods: list[str], path: Path) -> None:
     """Success versus the measured mean estimation error, one panel per delay model."""
-    import matplotlib
+    from rapac_rl.atomic_files import atomic_write
+    from rapac_rl.extras import extra_required
 
+    with extra_required("plot"):
+        import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from matplotlib.lines import Line2D
 
-    from rapac_rl.atomic_files import atomic_write
     from rapac_rl.transforms import OracleDelay
 
     by_cell = {(r["delay"], r["estimator"], r["method"]): r for r in rows}

@@ -35,7 +35,8 @@ rapac_rl.cli.profile TASK lists them); the methods trained and evaluated are the
                       seed's success is below BASE_BAR (empty: no check)
   ABLATION [1]        also train and evaluate the Table I variants (ablation_methods)
   JOBS [1]            parallel lanes for the trainings and the evaluations (one per free core)
-  COMMIT [0]          1: git-commit every exported checkpoint and every evaluated cell as it lands
+  COMMIT [0]          1: git-commit every exported checkpoint (with docs/artifacts.md, which lists it)
+                      and every evaluated cell as it lands
 USAGE
 }
 [[ $# -ge 1 && $1 != -h && $1 != --help ]] || { usage; [[ $# -ge 1 ]]; exit $?; }
@@ -62,10 +63,18 @@ eval_episodes=${EVAL_EPISODES:-$profile_sweep_episodes} num_envs=${NUM_ENVS:-$pr
 eval_workers=${EVAL_WORKERS:-$profile_sweep_workers}
 pretrained=${PRETRAINED-$profile_sweep_export_to} base_bar=${BASE_BAR-$profile_sweep_base_bar} base_args=${BASE_ARGS:-}
 jobs=${JOBS:-1}
-# commit PATH MESSAGE: with COMMIT=1, commits PATH alone (one lane at a time)
+# commit PATH MESSAGE: with COMMIT=1, commits PATH alone (one lane at a time); a checkpoint exported
+# under pretrained/ comes with the artifact list that names it (docs/artifacts.md, scripts/artifacts.py)
 commit() {
     [[ ${COMMIT:-0} == 1 ]] || return 0
-    ( flock 9; git add -- "$1" && { git diff --cached --quiet -- "$1" || git commit -q -m "$2" -- "$1"; } ) 9>"${TMPDIR:-/tmp}/pipeline_commit.lock"
+    local paths=("$1")
+    ( flock 9
+      if [[ $1 == pretrained/* && -f scripts/artifacts.py ]]; then
+          python scripts/artifacts.py > docs/artifacts.md.tmp && mv docs/artifacts.md.tmp docs/artifacts.md
+          paths+=(docs/artifacts.md)
+      fi
+      git add -- "${paths[@]}" && { git diff --cached --quiet -- "${paths[@]}" || git commit -q -m "$2" -- "${paths[@]}"; }
+    ) 9>"${TMPDIR:-/tmp}/pipeline_commit.lock"
 }
 # run_lanes FUNC ITEM...: FUNC on every item, in $jobs parallel lanes (lane i: items i, i + jobs, ...)
 run_lanes() {

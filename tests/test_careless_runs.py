@@ -220,7 +220,8 @@ def interrupt_when(proc: subprocess.Popen, ready, timeout: float = 120) -> tuple
 
 def test_ctrl_c_says_what_is_saved_and_how_to_resume(tmp_path, capsys):
     out = tmp_path / "eval"
-    args = [*PENDULUM, "--methods", "naive", "--delays", "0-3", "--episodes", 2, "--out", out]
+    # cells long enough that the interrupt lands before the last one on a loaded machine
+    args = [*PENDULUM, "--methods", "naive", "--delays", "0-3", "--episodes", 8, "--out", out]
     proc = subprocess.Popen([sys.executable, "-m", "rapac_rl.eval", *map(str, args)], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, env=os.environ | {"PYTHONPATH": str(ROOT)})
     _, err = interrupt_when(proc, lambda: (out / "results.json").exists())

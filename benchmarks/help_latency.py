@@ -12,8 +12,8 @@ import sys
 import time
 
 COMMANDS = (
-    "rapac_rl.eval", "rapac_rl.train", "rapac_rl.demos", "rapac_rl.export", "rapac_rl.experts.evaluate",
-    "rapac_rl.experts.robomimic.evaluate", "rapac_rl.envs.kinetix.importer", "rapac_rl.envs.kinetix.pictures",
+    "rapac_rl.eval", "rapac_rl.train", "rapac_rl.demos", "rapac_rl.export", "rapac_rl.cli.kinetix_expert_eval",
+    "rapac_rl.cli.robomimic_expert_eval", "rapac_rl.cli.kinetix_levels", "rapac_rl.cli.kinetix_pictures",
     "rapac_rl.envs.robomimic.record",
 )
 TARGET_S = 1.0

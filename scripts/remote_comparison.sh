@@ -19,9 +19,9 @@ python -m rapac_rl.serve --checkpoint $CKPT/rapac/final.pt --port 8602 & pids+=(
 
 # setting  one-way delay  jitter  distribution  expected delay: naive rapac
 while read -r setting delay jitter distribution naive_d rapac_d; do
-    python -m rapac_rl.remote.proxy --target 127.0.0.1:8601 --port 8701 --delay-ms "$delay" \
+    python -m rapac_rl.cli.latency_proxy --target 127.0.0.1:8601 --port 8701 --delay-ms "$delay" \
         --jitter-ms "$jitter" --distribution "$distribution" & proxy_naive=$!
-    python -m rapac_rl.remote.proxy --target 127.0.0.1:8602 --port 8702 --delay-ms "$delay" \
+    python -m rapac_rl.cli.latency_proxy --target 127.0.0.1:8602 --port 8702 --delay-ms "$delay" \
         --jitter-ms "$jitter" --distribution "$distribution" & proxy_rapac=$!
     pids+=($proxy_naive $proxy_rapac)
     for method in naive rapac; do

@@ -331,9 +331,9 @@ def test_ctrl_c_in_training_saves_and_the_resumed_run_continues_its_log(tmp_path
 
 
 # 8. ------------------------------------------------------------------ --help
-COMMANDS = ["rapac_rl.eval", "rapac_rl.train", "rapac_rl.demos", "rapac_rl.export", "rapac_rl.experts.evaluate",
-            "rapac_rl.experts.robomimic.evaluate", "rapac_rl.envs.kinetix.importer", "rapac_rl.envs.kinetix.pictures",
-            "rapac_rl.envs.robomimic.record", "rapac_rl.serve", "rapac_rl.remote.proxy"]
+COMMANDS = ["rapac_rl.eval", "rapac_rl.train", "rapac_rl.demos", "rapac_rl.export", "rapac_rl.cli.kinetix_expert_eval",
+            "rapac_rl.cli.robomimic_expert_eval", "rapac_rl.cli.kinetix_levels", "rapac_rl.cli.kinetix_pictures",
+            "rapac_rl.envs.robomimic.record", "rapac_rl.serve", "rapac_rl.cli.latency_proxy"]
 
 
 @pytest.mark.parametrize("module", COMMANDS)
@@ -350,6 +350,6 @@ def test_help_lists_the_accepted_methods_and_ranges():
     eval_help = "".join(evaluate("--help").stdout.split())
     assert "naive,rtc,rtc-hard,a2c2,rapac,rapac-lora,rapac-target" in eval_help
     assert "naive,pending-aware,response-blind" in eval_help and "eachin0..K" in eval_help
-    experts = " ".join(command("rapac_rl.experts.evaluate", "--help").stdout.split())
+    experts = " ".join(command("rapac_rl.cli.kinetix_expert_eval", "--help").stdout.split())
     for flag, text in (("--levels", "Kinetix levels"), ("--episodes", "episodes per level"), ("--seed", "seed + i")):
         assert flag in experts and text in experts

@@ -10,7 +10,7 @@ import torch
 from rapac_rl.envs.kinetix import make_kinetix_env
 from rapac_rl.experts import MPPIExpert, expert_config, run_episode
 from rapac_rl.experts.episodes import episode_seed
-from rapac_rl.experts.evaluate import demo_successes, markdown_table
+from rapac_rl.cli.kinetix_expert_eval import demo_successes, markdown_table
 
 torch.set_num_threads(1)
 
@@ -85,7 +85,7 @@ def numbered_planner(expert, horizon: int = 16):
 
 
 def test_open_loop_mode_runs_each_plan_from_its_start():
-    from rapac_rl.experts.evaluate import MODES
+    from rapac_rl.cli.kinetix_expert_eval import MODES
 
     env, expert = small_expert("cartpole_thrust", samples=8, horizon=16)
     calls = numbered_planner(expert)
@@ -164,7 +164,7 @@ def test_via_routes_the_distance_over_an_obstacle():
 def test_stale_episodes_of_the_loop_before_the_executor_are_not_continued(tmp_path):
     import json
 
-    from rapac_rl.experts.evaluate import evaluate, parse_args
+    from rapac_rl.cli.kinetix_expert_eval import evaluate, parse_args
 
     old = {"success": [False, True], "steps": [40, 44], "seconds": [1.0, 1.0]}  # no "timeline": the old loop
     config = expert_config("cartpole_thrust").to_dict()

@@ -322,7 +322,7 @@ def test_proxy_delays_each_direction_and_keeps_order_under_jitter(serve):
 
 
 def test_serve_and_proxy_commands_refuse_bad_arguments(tmp_path, capsys):
-    from rapac_rl.remote.proxy import main as proxy_main
+    from rapac_rl.cli.latency_proxy import main as proxy_main
     from rapac_rl.serve import main as serve_main
 
     with pytest.raises(SystemExit, match="--checkpoint .*nope.pt is not a file"):

@@ -2,7 +2,7 @@
 
 :class:`MPPIExpert` plans for the copies of a :class:`~rapac_rl.envs.kinetix.KinetixEnv`;
 :func:`run_episode` runs one episode with it, delay-free or on stale states;
-``python -m rapac_rl.experts.evaluate`` measures success rates. See docs/kinetix_experts.md.
+``python -m rapac_rl.cli.kinetix_expert_eval`` measures success rates. See docs/kinetix_experts.md.
 
 Example:
     >>> from rapac_rl.envs.kinetix import make_kinetix_env

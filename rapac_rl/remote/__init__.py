@@ -1,6 +1,6 @@
 """Cloud inference: a policy server, its client, and a wall-clock control loop driving an env through it.
 
-The names are imported on first use, so that ``python -m rapac_rl.remote.proxy`` starts
+The names are imported on first use, so that ``python -m rapac_rl.cli.latency_proxy`` starts
 without loading torch.
 """
 

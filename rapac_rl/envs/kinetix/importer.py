@@ -1,7 +1,7 @@
 """Reads a Kinetix level file (``env_state`` JSON) into a :class:`~.scene.Scene`.
 
 The package ships the 12 scenes it produced; regenerate them from the reference files
-with ``python -m rapac_rl.envs.kinetix.importer /path/to/kinetix/levels``.
+with ``python -m rapac_rl.cli.kinetix_levels /path/to/kinetix/levels``.
 
 Example:
     >>> from pathlib import Path
@@ -11,7 +11,6 @@ Example:
 
 from __future__ import annotations
 
-import argparse
 import json
 from dataclasses import replace
 from pathlib import Path
@@ -117,17 +116,3 @@ def regenerate_scenes(source_dir: str | Path, out_dir: str | Path = SCENE_DIR) -
         save_scene(scene, out_dir / f"{level}.json")
         written.append(out_dir / f"{level}.json")
     return written
-
-
-def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="python -m rapac_rl.envs.kinetix.importer",
-                                     description="Regenerate the packaged Kinetix scene files.")
-    parser.add_argument("source_dir", help="folder holding the 12 Kinetix level files")
-    parser.add_argument("--out", default=str(SCENE_DIR), help="where to write the scenes")
-    args = parser.parse_args(argv)
-    for path in regenerate_scenes(args.source_dir, args.out):
-        print(path)
-
-
-if __name__ == "__main__":
-    main()

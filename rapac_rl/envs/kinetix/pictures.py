@@ -1,6 +1,6 @@
 """Writes the documentation pictures: each level's start state, a contact sheet, and an expert episode.
 
-Run ``python -m rapac_rl.envs.kinetix.pictures --out docs/images/kinetix`` for the
+Run ``python -m rapac_rl.cli.kinetix_pictures --out docs/images/kinetix`` for the
 levels, and add ``--demos data/demos/<level> --episode E`` to replay episode E of
 recorded demonstrations into ``<level>_expert.gif`` and a strip of frames,
 ``<level>_expert.png``. The replay steps a fresh copy of the level with the episode's
@@ -9,7 +9,6 @@ executed actions (noise included), which reproduces it exactly.
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -89,21 +88,3 @@ def write_expert_episode(demos: str | Path, episode: int, out_dir: str | Path, s
     labels = [f"step {i}" for i in picks]
     Image.fromarray(contact_sheet([frames[i] for i in picks], labels, columns=strip_frames)).save(strip, optimize=True)
     return [gif, strip]
-
-
-def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="python -m rapac_rl.envs.kinetix.pictures",
-                                     description="Render the start state of every level, or replay an expert episode.")
-    parser.add_argument("--out", default="docs/images/kinetix", help="output folder")
-    parser.add_argument("--size", type=int, default=160, help="picture size in pixels")
-    parser.add_argument("--demos", help="a demonstrations folder (python -m rapac_rl.demos): replay one of its episodes")
-    parser.add_argument("--episode", type=int, default=0, help="which episode of --demos (default: 0)")
-    args = parser.parse_args(argv)
-    paths = (write_expert_episode(args.demos, args.episode, args.out, args.size) if args.demos
-             else write_level_pictures(args.out, args.size))
-    for path in paths:
-        print(path)
-
-
-if __name__ == "__main__":
-    main()

@@ -2,7 +2,7 @@
 
 Each expert is a stage machine over the robosuite env inside a
 :class:`~rapac_rl.envs.robomimic.RobomimicEnv`; :func:`run_episode` runs one episode,
-``python -m rapac_rl.experts.robomimic.evaluate`` measures success rates. See
+``python -m rapac_rl.cli.robomimic_expert_eval`` measures success rates. See
 ``docs/robomimic.md``.
 
 Example:

@@ -4,7 +4,7 @@ Episode ``i`` is seeded with ``seed + i``, so a rerun with the same ``--out`` sk
 episodes already in ``<out>/<task>.json`` and gives the same figures as one long run.
 
 Example:
-    python -m rapac_rl.experts.robomimic.evaluate --task can --episodes 200 \\
+    python -m rapac_rl.cli.robomimic_expert_eval --task can --episodes 200 \\
         --out results/robomimic_experts/
 """
 
@@ -56,7 +56,7 @@ def evaluate(task: str, episodes: int, out: Path, seed: int = 0) -> dict:
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="python -m rapac_rl.experts.robomimic.evaluate", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m rapac_rl.cli.robomimic_expert_eval", description=__doc__.split("\n")[0])
     parser.add_argument("--task", required=True, choices=("can", "square", "transport"))
     parser.add_argument("--episodes", type=int, default=200, help="episodes to run (default: 200)")
     parser.add_argument("--seed", type=int, default=0, help="episode i uses seed + i (default: 0)")

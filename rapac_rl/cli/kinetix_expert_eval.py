@@ -4,10 +4,10 @@ Writes ``<out>/results.json`` after every episode (so an interrupted run resumes
 stopped: the same per-episode seeds, no episode run twice) and prints a markdown table.
 
 Example (from a shell):
-    python -m rapac_rl.experts.evaluate --levels cartpole_thrust --episodes 200 \\
+    python -m rapac_rl.cli.kinetix_expert_eval --levels cartpole_thrust --episodes 200 \\
         --out runs/experts/eval
-    python -m rapac_rl.experts.evaluate --out runs/experts/eval --table   # table only
-    python -m rapac_rl.experts.evaluate --out runs/experts/eval --table --demos data/demos
+    python -m rapac_rl.cli.kinetix_expert_eval --out runs/experts/eval --table   # table only
+    python -m rapac_rl.cli.kinetix_expert_eval --out runs/experts/eval --table --demos data/demos
 
 ``--demos`` adds a column with each level's recorded demonstrations (``python -m
 rapac_rl.demos``): the same delay-free expert over more episodes.
@@ -46,7 +46,7 @@ ALL_LEVELS = (
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(
-        prog="python -m rapac_rl.experts.evaluate",
+        prog="python -m rapac_rl.cli.kinetix_expert_eval",
         description="Success rate of the MPPI expert per Kinetix level and execution mode.")
     parser.add_argument("--levels", nargs="+", default=list(ALL_LEVELS), metavar="LEVEL", choices=ALL_LEVELS,
                         help=f"Kinetix levels, space-separated, of: {' '.join(ALL_LEVELS)} (default: all 12)")
@@ -120,9 +120,9 @@ def evaluate(args: argparse.Namespace) -> dict:
 
     from rapac_rl.envs.kinetix import make_kinetix_env
 
-    from .config import expert_config
-    from .episodes import episode_seed, run_episode
-    from .mppi import MPPIExpert
+    from rapac_rl.experts.config import expert_config
+    from rapac_rl.experts.episodes import episode_seed, run_episode
+    from rapac_rl.experts.mppi import MPPIExpert
 
     torch.set_num_threads(1)
     path = args.out / "results.json"

@@ -3,7 +3,8 @@
 The library's folders, lowest first; each imports only from itself and the ones before it
 (``tests/test_layering.py`` reads every import to keep it so):
 
-1. ``atomic_files``, ``progress``, ``arguments``, ``extras``: small utilities;
+1. ``atomic_files``, ``progress``, ``arguments``, ``extras``: small utilities, and ``profiles``, the task
+   families' defaults (every value in one place, read by the envs and the commands alike);
 2. ``results``: the evaluation's result records, tables and plots;
 3. ``transforms``: the executor (:class:`~rapac_rl.transforms.DelayedActionChunk`), delay models;
 4. ``policies``: chunk actors, the base generators, RAPAC's pathway, checkpoints;

@@ -19,7 +19,7 @@ PACKAGE = Path(rapac_rl.__file__).parent
 #: A unit is a top-level module or folder of ``rapac_rl``; those not listed here (the commands:
 #: eval, train, demos, ...) form the top layer and may import anything.
 LAYERS: list[set[str]] = [
-    {"atomic_files", "progress", "arguments", "extras"},
+    {"atomic_files", "progress", "arguments", "extras", "profiles"},
     {"results"},
     {"transforms"},
     {"policies"},

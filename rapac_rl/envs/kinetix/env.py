@@ -21,6 +21,8 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
+from rapac_rl.profiles import KINETIX
+
 from .batch import SceneBatch, body_poses
 from .observation import CLIP, EntityObservation
 from .render import render_scene
@@ -28,7 +30,7 @@ from .scene import Role
 
 ACTION_DIM = 6  # entries 0..3 drive motor bindings, 4..5 thruster bindings
 MAX_STEPS = 256
-ACTION_NOISE = 0.1  # std of the N(0, sigma^2) noise added to every executed action
+ACTION_NOISE = KINETIX.action_noise  # std of the N(0, sigma^2) noise added to every executed action
 DENSE_SCALE = 1.0 / (6.0 * MAX_STEPS)  # per-step shaping: -distance(green, blue) * this
 
 

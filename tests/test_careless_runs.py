@@ -220,10 +220,11 @@ def interrupt_when(proc: subprocess.Popen, ready, timeout: float = 120) -> tuple
 
 def test_ctrl_c_says_what_is_saved_and_how_to_resume(tmp_path, capsys):
     out = tmp_path / "eval"
-    # cells long enough that the interrupt lands before the last one on a loaded machine
-    args = [*PENDULUM, "--methods", "naive", "--delays", "0-3", "--episodes", 8, "--out", out]
+    args = [*PENDULUM, "--methods", "naive", "--delays", "0-3", "--episodes", 2, "--out", out]
+    # a test run started in the background (nohup ... &) passes SIGINT on ignored; the command must see it
     proc = subprocess.Popen([sys.executable, "-m", "rapac_rl.eval", *map(str, args)], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, env=os.environ | {"PYTHONPATH": str(ROOT)})
+                            stderr=subprocess.PIPE, text=True, env=os.environ | {"PYTHONPATH": str(ROOT)},
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     _, err = interrupt_when(proc, lambda: (out / "results.json").exists())
     assert proc.returncode == 130 and "Traceback" not in err
     saved = len(records(out))

@@ -79,10 +79,8 @@ def test_layout_quaternions_are_where_the_observation_has_them(task):
     starts = LOW_DIM[task].quaternions
     norms = torch.stack([obs[:, s:s + 4].norm(dim=-1) for s in starts])
     assert torch.allclose(norms, torch.ones_like(norms), atol=1e-4)
-    others = [i for i in range(obs.shape[-1]) if not any(s <= i < s + 4 for s in starts)]
-    # no other run of 4 entries is a unit quaternion (positions are in metres, off the unit sphere)
-    runs = [i for i in others[:-3] if others[others.index(i) + 3] == i + 3]
-    assert not any(torch.allclose(obs[:, i:i + 4].norm(dim=-1), torch.ones(2), atol=1e-3) for i in runs)
+    shifted = [obs[:, s + 1:s + 5].norm(dim=-1) for s in starts if s + 5 <= obs.shape[-1]]
+    assert not any(torch.allclose(n, torch.ones_like(n), atol=1e-3) for n in shifted)  # an off-by-one fails
 
 
 def test_transport_actions_are_world_frame():

@@ -74,13 +74,15 @@ def test_other_tasks_build_and_step(task, obs, act):
 def test_layout_quaternions_are_where_the_observation_has_them(task):
     from rapac_rl.data.robomimic_low_dim import LOW_DIM
 
-    env = make_env(f"robomimic/{task}", seed=0)
-    obs = env.rollout(2)["next", "observation"]
+    env = RobomimicEnv(task, seed=0)
+    obs = env.reset()["observation"].double()
+    suite_quats = [torch.as_tensor(v, dtype=torch.float64)
+                   for k, v in env.suite_env._get_observations(force_update=True).items()
+                   if k.endswith("_quat")]
     starts = LOW_DIM[task].quaternions
-    norms = torch.stack([obs[:, s:s + 4].norm(dim=-1) for s in starts])
-    assert torch.allclose(norms, torch.ones_like(norms), atol=1e-4)
-    shifted = [obs[:, s + 1:s + 5].norm(dim=-1) for s in starts if s + 5 <= obs.shape[-1]]
-    assert not any(torch.allclose(n, torch.ones_like(n), atol=1e-3) for n in shifted)  # an off-by-one fails
+    assert len(starts) == len(suite_quats)
+    for s in starts:
+        assert any(torch.allclose(obs[s:s + 4], q, atol=1e-5) for q in suite_quats), f"no quaternion at {s}"
 
 
 def test_transport_actions_are_world_frame():

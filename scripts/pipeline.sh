@@ -34,6 +34,8 @@ rapac_rl.cli.profile TASK lists them); the methods trained and evaluated are the
                       is evaluated (and kept as the sweep's cell); the pipeline stops if a
                       seed's success is below BASE_BAR (empty: no check)
   ABLATION [1]        also train and evaluate the Table I variants (ablation_methods)
+  METHODS [all]       comma-separated: train and evaluate only these of the methods above
+                      (the closing tables, which need every method, are then left out)
   JOBS [1]            parallel lanes for the trainings and the evaluations (one per free core)
   COMMIT [0]          1: git-commit every exported checkpoint (with docs/artifacts.md, which lists it)
                       and every evaluated cell as it lands
@@ -47,6 +49,23 @@ profile=$(python -m rapac_rl.cli.profile --shell "$task" delays demos.root demos
     demos.expert_workers demos.replay_workers sweep.episodes sweep.num_envs sweep.workers sweep.export_to \
     sweep.base_bar methods ablation_methods trained)
 eval "$profile"  # profile_<field>=<value> lines
+read -ra methods <<< "$profile_methods"
+compared=$(IFS=,; echo "${methods[*]}")
+if [[ ${ABLATION:-1} == 1 ]]; then read -ra more <<< "$profile_ablation_methods"; methods+=("${more[@]}"); fi
+if [[ -n ${METHODS:-} ]]; then
+    chosen=()
+    for method in ${METHODS//,/ }; do
+        [[ " ${methods[*]} " == *" $method "* ]] || { echo "error: METHODS names $method, not one of: ${methods[*]}" >&2; exit 2; }
+        chosen+=("$method")
+    done
+    methods=("${chosen[@]}")
+fi
+pathways=()
+for seed in "${seeds[@]}"; do
+    for method in "${methods[@]}"; do
+        if [[ " $profile_trained " == *" $method "* ]]; then pathways+=("$seed:$method"); fi
+    done
+done
 ckpts=${CKPTS:-checkpoints}
 results=${RESULTS:-results/$family}
 record=${RECORDS:-demo_records}/$family/$name.npz
@@ -108,15 +127,6 @@ train_pathway() {  # SEED:METHOD, a method that trains its own checkpoint on the
     local seed=${1%%:*} method=${1#*:}
     train "$seed" "$method" "$method" --base "$(base_of "$seed")" ${STEPS:+--steps "$STEPS"}
 }
-read -ra methods <<< "$profile_methods"
-compared=$(IFS=,; echo "${methods[*]}")
-if [[ ${ABLATION:-1} == 1 ]]; then read -ra more <<< "$profile_ablation_methods"; methods+=("${more[@]}"); fi
-pathways=()
-for seed in "${seeds[@]}"; do
-    for method in "${methods[@]}"; do
-        if [[ " $profile_trained " == *" $method "* ]]; then pathways+=("$seed:$method"); fi
-    done
-done
 seed_list=$(IFS=,; echo "${seeds[*]}")
 evaluate() { python -m rapac_rl.eval --task "$task" --seeds "$seed_list" --episodes "$eval_episodes" \
     --num-envs "$num_envs" --workers "$eval_workers" --checkpoints "$evaluated" --out "$results" "$@"; }
@@ -145,6 +155,7 @@ for d in $profile_delays; do
     for m in "${methods[@]}"; do cells+=("$m:$d"); done
 done
 run_lanes evaluate_cell "${cells[@]}"
+if [[ -n ${METHODS:-} ]]; then echo "done: $task seeds $seed_list, methods $METHODS -> $results/results.json"; exit 0; fi
 # every cell is in results.json now: these print the tables and write the plots
 delay_list=${profile_delays// /,}
 evaluate --methods "$compared" --delays "$delay_list"

@@ -135,3 +135,21 @@ def test_exported_checkpoints_drop_training_state_and_still_evaluate(checkpoints
     assert "warning" not in capsys.readouterr().err  # the exported A2C2 head keeps its training noise scale
     with pytest.raises(SystemExit, match="no final.pt"):
         export(["--task", TASK, "--seeds", "5", "--source", str(checkpoints), "--dest", str(tmp_path / "x")])
+
+
+def test_rapac_bypass_is_the_base_delay_free_and_the_pathway_with_pending(checkpoints):
+    from rapac_rl.cli.eval import delayed_env
+    from rapac_rl.methods import MethodContext, methods_for
+
+    def executed(method, delay):
+        built = methods_for(TASK)[method].build(MethodContext(TASK, 0, 8, 4, checkpoints, noise_scale=0.0))
+        env = delayed_env(TASK, 3, 0.0, 8, 4, delay, built.alignment, built.corrector)
+        env.set_seed(0)
+        return env.rollout(24, built.actor, break_when_any_done=False)["executed_action"]
+
+    assert torch.equal(executed("rapac-bypass", 0), executed("naive", 0))
+    assert not torch.allclose(executed("rapac", 0), executed("naive", 0))
+    # d = 3: the first request has nothing pending (the base's chunk), every later one has 3
+    bypassed, compensated = executed("rapac-bypass", 3), executed("rapac", 3)
+    assert not torch.equal(bypassed, compensated)
+    assert not torch.allclose(bypassed, executed("naive", 3))

@@ -36,7 +36,8 @@ def test_every_method_declares_its_folder_alignment_and_training():
     assert {n: (m.folder, m.alignment, m.default) for n, m in learned.items()} == {
         "naive": ("base", "request", True), "rtc": ("base", "request", True), "rtc-hard": ("base", "request", False),
         "a2c2": ("a2c2", "request", True), "rapac": ("rapac", "response", True),
-        "rapac-lora": ("rapac-lora", "request", False), "rapac-target": ("rapac-target", "response", False)}
+        "rapac-lora": ("rapac-lora", "request", False), "rapac-target": ("rapac-target", "response", False),
+        "rapac-bypass": ("rapac", "response", False)}
     assert methods_for("robomimic/can") == learned
     pendulum = methods_for("gym/Pendulum-v1")
     assert {n: (m.folder, m.alignment) for n, m in pendulum.items()} == {
@@ -213,7 +214,7 @@ def toy_methods():
 
     toy = register(replace(A2C2, name="toy", label="Toy", training=replace(A2C2.training, kind="toy")))
     beta1 = register(Method(name="rtc-beta1", label="RTC (beta 1)", description="RTC clipped at 1",
-                            alignment="request", tasks=("kinetix/",), load=rtc_beta1, reuses_base=True))
+                            alignment="request", tasks=("kinetix/",), load=rtc_beta1, reuses="base"))
     yield toy, beta1
     unregister("toy")
     unregister("rtc-beta1")

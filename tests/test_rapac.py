@@ -52,6 +52,20 @@ def test_bypass_is_bit_exact_and_the_pathway_is_on_at_every_delay(tmp_path):
     assert actor._enabled  # the context manager restored the state
 
 
+def test_bypass_when_empty_gives_the_base_on_empty_rows_only(tmp_path):
+    actor, base = trained_rapac(tmp_path)
+    base_actor = FlowActor(base.eval(), noise_key="noise")
+    mixed = torch.cat([request_td(3, d=0), request_td(3, d=2)])
+    on = actor(mixed.clone())["action_chunk"]
+    actor.bypass_when_empty = True
+    bypassed = actor(mixed.clone())["action_chunk"]
+    assert torch.equal(bypassed[:3], base_actor(mixed[:3].clone())["action_chunk"])
+    assert torch.allclose(bypassed[3:], on[3:], atol=1e-6) and not torch.allclose(bypassed[:3], on[:3])
+    assert torch.equal(actor(mixed[:3].clone())["action_chunk"], bypassed[:3])  # all rows empty: one base batch
+    with pytest.raises(RuntimeError, match="cannot bypass"):
+        actor.merged()(mixed.clone())
+
+
 def test_only_encoder_and_lora_train_and_the_base_is_unchanged(tmp_path):
     actor, base = trained_rapac(tmp_path)
     trainable = {n for n, p in actor.named_parameters() if p.requires_grad}

@@ -9,4 +9,4 @@ LEARNED_TASKS = ("kinetix/", "robomimic/")
 
 NAIVE = register(Method(
     name="naive", label="Naive", description="frozen base policy, request-aligned (Naive async)",
-    alignment="request", tasks=LEARNED_TASKS, load=load_checkpoint, reuses_base=True))
+    alignment="request", tasks=LEARNED_TASKS, load=load_checkpoint, reuses="base"))

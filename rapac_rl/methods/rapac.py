@@ -3,7 +3,9 @@ Table I variants that add its parts one at a time.
 
 - ``rapac-lora``: LoRA on request-aligned targets, no pending input;
 - ``rapac-target``: LoRA on response-aligned targets, no pending input;
-- ``rapac``: the whole pathway (the pending actions through the encoder).
+- ``rapac``: the whole pathway (the pending actions through the encoder);
+- ``rapac-bypass``: ``rapac``'s checkpoint, with the frozen base wherever nothing is pending
+  (every request at ``d = 0``): :attr:`~rapac_rl.policies.RAPACActor.bypass_when_empty`.
 
 Each trains its own checkpoint (``python -m rapac_rl.train rapac-lora --base BASE``); all are
 ``"rapac"`` checkpoints whose spec names the variant (:class:`~rapac_rl.policies.RAPACConfig`).
@@ -11,10 +13,11 @@ Each trains its own checkpoint (``python -m rapac_rl.train rapac-lora --base BAS
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 from rapac_rl.methods.naive import LEARNED_TASKS
-from rapac_rl.methods.registry import Job, Method, Training, frozen_base, load_checkpoint, register
+from rapac_rl.methods.registry import Job, Method, MethodContext, Training, frozen_base, load_checkpoint, register
 
 if TYPE_CHECKING:
     from rapac_rl.cli.train import TrainConfig
@@ -59,3 +62,19 @@ RAPAC = _rapac("rapac", "full", "RAPAC-DP", "RAPAC-DP: pending encoder + LoRA, r
 RAPAC_LORA = _rapac("rapac-lora", "lora", "+ LoRA", "ablation: LoRA on request-aligned targets, no pending input", "request")
 RAPAC_TARGET = _rapac("rapac-target", "target", "+ response-aligned target",
                       "ablation: LoRA on response-aligned targets, no pending input", "response")
+
+
+def bypassing_actor(ctx: MethodContext, path: Path | None) -> RAPACActor:
+    """The ``rapac`` checkpoint's actor, bypassing its pathway on requests with nothing pending."""
+    actor = load_checkpoint(ctx, path)
+    if actor.encoder is None:
+        raise ValueError(f"{path} is RAPAC variant {actor.config.variant!r}, which reads no pending actions; "
+                         "rapac-bypass needs the full variant")
+    actor.bypass_when_empty = True
+    return actor
+
+
+RAPAC_BYPASS = register(Method(
+    name="rapac-bypass", label="RAPAC-DP, base when nothing pending",
+    description="RAPAC-DP's checkpoint; the frozen base exactly where no action is pending (d = 0)",
+    alignment="response", tasks=LEARNED_TASKS, load=bypassing_actor, reuses="rapac", default=False))

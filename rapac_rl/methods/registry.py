@@ -134,8 +134,9 @@ class Method:
     method without one)."""
     training: Training | None = None
     """How its own checkpoint (``CHECKPOINTS/<task>/seed<s>/<name>/final.pt``) is trained."""
-    reuses_base: bool = False
-    """It loads the base's checkpoint (``.../base/final.pt``) instead of one of its own."""
+    reuses: str | None = None
+    """The checkpoint folder of another training it loads instead of one of its own: ``"base"``
+    (``.../base/final.pt``) or another method's name."""
     corrector: Callable[[Any], Callable[[], Transform]] | None = None
     """``corrector(actor)``: builds, for each env, a transform it needs inside the executor, before
     it (A2C2's per-step correction)."""
@@ -144,8 +145,8 @@ class Method:
 
     @property
     def folder(self) -> str | None:
-        """The checkpoint folder it loads: its own name, ``"base"``, or None (a scripted method)."""
-        return self.name if self.training is not None else "base" if self.reuses_base else None
+        """The checkpoint folder it loads: its own name, the one it :attr:`reuses`, or None (a scripted method)."""
+        return self.name if self.training is not None else self.reuses
 
     def runs_on(self, task: str) -> bool:
         return any(task == t or (t.endswith("/") and task.startswith(t)) for t in self.tasks)

@@ -35,7 +35,7 @@ def _guided(mask: str):
 
 RTC = register(Method(
     name="rtc", label="RTC", description="RTC guidance on the frozen base (soft prefix weights), request-aligned",
-    alignment="request", tasks=LEARNED_TASKS, load=_guided("soft"), reuses_base=True))
+    alignment="request", tasks=LEARNED_TASKS, load=_guided("soft"), reuses="base"))
 RTC_HARD = register(Method(
     name="rtc-hard", label="RTC (hard mask)", description="RTC guidance with a hard prefix mask, request-aligned",
-    alignment="request", tasks=LEARNED_TASKS, load=_guided("hard"), reuses_base=True, default=False))
+    alignment="request", tasks=LEARNED_TASKS, load=_guided("hard"), reuses="base", default=False))

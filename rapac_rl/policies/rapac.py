@@ -89,6 +89,11 @@ class RAPACActor(GeneratorActor):
     actions are normalized with the base's action normalizer and zeroed in the empty
     slots, as in training.
 
+    With ``bypass_when_empty = True`` (variant ``"full"``, unmerged) the rows of a request
+    with no pending action get the frozen base's chunk, bit for bit at ``d = 0`` where every
+    row is empty (method ``rapac-bypass``). A batch that mixes empty and pending rows samples
+    them as two batches, so a sampler that draws noise as it goes (DDPM) draws other noise.
+
     Args:
         policy: the base; LoRA is injected into ``policy.net`` in place and its weights freeze.
         config: the pathway.
@@ -143,6 +148,7 @@ class RAPACActor(GeneratorActor):
             self.in_keys = [*self.in_keys, *self.pending_keys]
         self._enabled = True
         self.is_merged = False
+        self.bypass_when_empty = False
 
     def merged(self) -> RAPACActor:
         """A copy for inference with every LoRA update folded into its base weight (``W + (alpha/r) B A``).
@@ -200,12 +206,29 @@ class RAPACActor(GeneratorActor):
     def generate(self, obs: torch.Tensor, noise: torch.Tensor, tensordict: TensorDictBase) -> torch.Tensor:
         if not self._enabled:
             return self.policy.sample(obs, noise, generator=self.generator)
-        condition = None
-        if self.encoder is not None:
-            pending, mask = self.normalize_pending(tensordict.get(self.pending_keys[0]), tensordict.get(self.pending_keys[1]))
-            condition = self.pending_condition(pending, mask)
+        if self.encoder is None:
+            with composed_weights(self._adapters):
+                return self.policy.sample(obs, noise, generator=self.generator)
+        pending, mask = self.normalize_pending(tensordict.get(self.pending_keys[0]), tensordict.get(self.pending_keys[1]))
+        if not self.bypass_when_empty:
+            return self._compensated(obs, noise, pending, mask)
+        if self.is_merged:
+            raise RuntimeError("a merged RAPACActor cannot bypass its pathway; use the unmerged actor")
+        empty = ~mask.any(-1)
+        if not empty.any():
+            return self._compensated(obs, noise, pending, mask)
+        with self.compensation(False):
+            if empty.all():
+                return self.policy.sample(obs, noise, generator=self.generator)
+            chunk = torch.empty_like(noise)
+            chunk[empty] = self.policy.sample(obs[empty], noise[empty], generator=self.generator)
+        chunk[~empty] = self._compensated(obs[~empty], noise[~empty], pending[~empty], mask[~empty])
+        return chunk
+
+    def _compensated(self, obs: torch.Tensor, noise: torch.Tensor, pending: torch.Tensor,
+                     mask: torch.Tensor) -> torch.Tensor:
         with composed_weights(self._adapters):
-            return self.policy.sample(obs, noise, condition, generator=self.generator)
+            return self.policy.sample(obs, noise, self.pending_condition(pending, mask), generator=self.generator)
 
     def loss(self, batch: TensorDictBase, generator: torch.Generator | None = None) -> torch.Tensor:
         """The base's own loss (flow matching or noise prediction) on a batch of :mod:`rapac_rl.data.samples`.

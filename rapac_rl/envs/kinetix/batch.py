@@ -84,9 +84,13 @@ class SceneBatch:
 
     # -- state -------------------------------------------------------------------------
     def get_state(self, env_ids: Sequence[int] | None = None) -> np.ndarray:
-        """Physical state ``[len(env_ids) or N, D, 6]`` (float64, rows per :data:`STATE_FIELDS`)."""
+        """Physical state ``[len(env_ids) or N, D, 6]`` (float64, rows per :data:`STATE_FIELDS`).
+
+        Poses are taken at the end of the last physics step, as jax2d reports them (see
+        :func:`_end_of_step`).
+        """
         records = self._records if env_ids is None else self._records[np.asarray(env_ids)]
-        return records[:, self._rows][:, :, _TO_OURS]
+        return _end_of_step(records[:, self._rows][:, :, _TO_OURS])
 
     def set_state(self, state: np.ndarray, env_ids: Sequence[int] | None = None) -> None:
         """Writes ``state`` ([len(env_ids) or N, D, 6]) into the spaces; clears contacts.
@@ -96,6 +100,7 @@ class SceneBatch:
         """
         ids = list(range(self.num_envs) if env_ids is None else env_ids)
         state = np.asarray(state, dtype=np.float64).reshape(len(ids), self.plan.num_dynamic, 6)
+        state = _end_of_step(state, -1.0)
         for n, i in enumerate(ids):
             records = self._records[i].copy()
             records[self._rows] = state[n][:, _TO_PYMUNK]
@@ -170,6 +175,21 @@ class SceneBatch:
     def body_poses(self, env_ids: Sequence[int] | None = None) -> dict[str, np.ndarray]:
         """World pose and velocity of every scene body; see :func:`body_poses`."""
         return body_poses(self.plan, self.get_state(env_ids))
+
+
+def _end_of_step(state: np.ndarray, sign: float = 1.0) -> np.ndarray:
+    """Chipmunk's body poses [..., 6] (our layout) moved to the end of their physics step (a copy).
+
+    Chipmunk integrates a step's positions first, with the previous step's velocities, then
+    detects contacts and solves the velocities; jax2d solves first and integrates the
+    positions last. Both therefore detect contacts at the same poses and solve the same
+    velocities, but after a step chipmunk's poses are one position update behind jax2d's:
+    ``x + v dt`` (and ``angle + w dt``) is the pose jax2d reports, and the one chipmunk's
+    next step starts from. ``sign = -1`` undoes it (to write a state back).
+    """
+    state = np.array(state, dtype=np.float64)
+    state[..., 0:3] += sign * PHYSICS_DT * state[..., 3:6]
+    return state
 
 
 class _MotorTable:

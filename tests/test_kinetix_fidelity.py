@@ -74,3 +74,6 @@ def test_port_follows_the_reference_on_hard_lunar_lander(tmp_path):
     # the lander falls freely for its first steps: the port reports jax2d's poses (before the
     # end-of-step fix it lagged 10 g dt^2 = 0.027 m behind after 5 control steps)
     assert result["drift"]["5"]["position_max"] < 1e-4
+    # it dies on the red floor in the same control step (before the first-touch reward rule the
+    # port forgot a touch that lasted one substep only and died a step later)
+    assert result["ends"][0]["port"] == result["ends"][0]["reference"] == [25, "death"]

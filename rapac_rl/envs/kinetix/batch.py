@@ -128,12 +128,13 @@ class SceneBatch:
         Actions are used as given (clip them first). Velocities are clipped to Kinetix's
         limits after each physics step (after the last one only, in levels without
         motors, which never come near them). Returns the sparse reward [N]: per
-        substep -1 if green touches red, else +1 if it touches blue, else 0; the maximum
-        over the substeps.
+        substep -1 if green touches red, else +1 if it touches blue, else 0; the control
+        step's is that of its first substep with a non-zero one (0 if none), as in
+        Kinetix 3.x: a touch in any substep ends the episode.
         """
         action = np.asarray(action, dtype=np.float64)
         actions = action.tolist()
-        reward = np.full(self.num_envs, -np.inf)
+        reward = np.zeros(self.num_envs)
         space_step, apply_impulse = chipmunk.cpSpaceStep, chipmunk.cpBodyApplyImpulseAtLocalPoint
         for substep in range(substeps):
             if self._motors:
@@ -148,7 +149,8 @@ class SceneBatch:
                 self._io.read()
                 self._clip_velocities()
             red, blue = self.contacts[:, 0], self.contacts[:, 1]
-            np.maximum(reward, np.where(red, -1.0, np.where(blue, 1.0, 0.0)), out=reward)
+            touched = np.where(red, -1.0, np.where(blue, 1.0, 0.0))
+            np.copyto(reward, touched, where=reward == 0.0)
             self.contacts[:] = False
         return reward
 

@@ -16,7 +16,7 @@ from torchrl.envs.utils import check_env_specs
 from rapac_rl.envs import list_envs, make_env
 from rapac_rl.envs.kinetix import LEVELS, Role, SceneBatch, load_scene, make_kinetix_env, render_scene
 from rapac_rl.envs.kinetix.batch import body_poses, pivot_gaps
-from rapac_rl.envs.kinetix.importer import import_kinetix_level
+from rapac_rl.envs.kinetix.importer import KINETIX_GRAVITY, import_kinetix_level
 from rapac_rl.envs.kinetix.scene import Scene, components
 
 REFERENCE = Path(os.environ.get("KINETIX_LEVELS",
@@ -350,7 +350,7 @@ def test_scene_matches_reference(level):
         close(thruster.anchor, _v(ref["relative_position"]))
         close([thruster.rotation, thruster.power], [ref["rotation"], ref["power"]])
         assert thruster.binding == ref["thruster_binding"]
-    close(scene.gravity, _v(state["gravity"]))
+    close(scene.gravity, KINETIX_GRAVITY)  # what Kinetix's loader runs, whatever the file says
     matrix = [_items(row) for row in _items(state["collision_matrix"])]
     ours = scene.collision_matrix()
     for i, ki in enumerate(active):

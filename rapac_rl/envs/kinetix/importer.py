@@ -18,6 +18,9 @@ from pathlib import Path
 from .scene import SCENE_DIR, Body, Joint, Motor, Scene, Thruster, save_scene
 
 NUM_POLYGONS = 12  # circles follow the polygons in Kinetix's global shape index
+#: The gravity Kinetix runs every level with: its loader (``kinetix.util.saving``) keeps its
+#: empty scene's default and ignores a file's ``gravity`` (h17_unicycle's file says -1.2).
+KINETIX_GRAVITY = (0.0, -9.81)
 
 
 def _num(x: float) -> float:
@@ -89,7 +92,7 @@ def import_kinetix_level(path: str | Path, name: str | None = None) -> Scene:
     ]
     scene = Scene(
         name=name or path.stem,
-        gravity=_vec(state["gravity"]),
+        gravity=KINETIX_GRAVITY,
         bodies=tuple(bodies),
         joints=tuple(joints),
         thrusters=tuple(thrusters),

@@ -351,10 +351,13 @@ def test_scene_matches_reference(level):
         close([thruster.rotation, thruster.power], [ref["rotation"], ref["power"]])
         assert thruster.binding == ref["thruster_binding"]
     close(scene.gravity, KINETIX_GRAVITY)  # what Kinetix's loader runs, whatever the file says
+    # Kinetix's loader recomputes the matrix from the joints: the stored one differs only where
+    # catcher_v3's file keeps its green ball and red arm apart, and Kinetix lets them collide
     matrix = [_items(row) for row in _items(state["collision_matrix"])]
     ours = scene.collision_matrix()
+    overridden = {(4, 12), (12, 4), (5, 12), (12, 5)} if level == "catcher_v3" else set()
     for i, ki in enumerate(active):
         for j, kj in enumerate(active):
             if i != j:
-                assert ours[i][j] == matrix[ki][kj], (i, j)
+                assert ours[i][j] == (matrix[ki][kj] or (i, j) in overridden), (i, j)
 

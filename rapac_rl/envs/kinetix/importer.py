@@ -12,7 +12,6 @@ Example:
 from __future__ import annotations
 
 import json
-from dataclasses import replace
 from pathlib import Path
 
 from .scene import SCENE_DIR, Body, Joint, Motor, Scene, Thruster, save_scene
@@ -58,7 +57,12 @@ def _items(x) -> list:
 
 
 def import_kinetix_level(path: str | Path, name: str | None = None) -> Scene:
-    """Builds the scene of one Kinetix level file; inactive (padding) slots are dropped."""
+    """Builds the scene of one Kinetix level file; inactive (padding) slots are dropped.
+
+    The scene is the level as Kinetix runs it: like Kinetix's own loader, this reads neither
+    the file's gravity (:data:`KINETIX_GRAVITY`) nor its stored collision matrix (the pairs
+    that may collide follow from the joints; see :meth:`~.scene.Scene.collision_matrix`).
+    """
     path = Path(path)
     state = json.loads(path.read_text())["env_state"]
     shapes = [(s, "polygon") for s in _items(state["polygon"])]
@@ -90,7 +94,7 @@ def import_kinetix_level(path: str | Path, name: str | None = None) -> Scene:
                  binding=int(t["thruster_binding"]))
         for t in _items(state["thruster"]) if t["active"]
     ]
-    scene = Scene(
+    return Scene(
         name=name or path.stem,
         gravity=KINETIX_GRAVITY,
         bodies=tuple(bodies),
@@ -98,13 +102,6 @@ def import_kinetix_level(path: str | Path, name: str | None = None) -> Scene:
         thrusters=tuple(thrusters),
         kinetix_indices=tuple(kinetix_indices),
     )
-    # pairs the level's own matrix keeps apart although no joint links them
-    matrix = [_items(row) for row in _items(state["collision_matrix"])]
-    linked = scene.collision_matrix()
-    apart = tuple((i, k) for i, ki in enumerate(kinetix_indices)
-                  for k, kk in enumerate(kinetix_indices)
-                  if i < k and linked[i][k] and not matrix[ki][kk])
-    return replace(scene, no_collision=apart)
 
 
 def regenerate_scenes(source_dir: str | Path, out_dir: str | Path = SCENE_DIR) -> list[Path]:

@@ -111,8 +111,7 @@ class Thruster:
 class Scene:
     """A whole level: bodies (indexed by position in ``bodies``), joints, thrusters, gravity.
 
-    Bodies linked by joints (transitively) never collide; ``no_collision`` lists further
-    pairs that the level keeps apart.
+    Bodies linked by joints (transitively) never collide.
     """
 
     name: str
@@ -120,7 +119,6 @@ class Scene:
     bodies: tuple[Body, ...]
     joints: tuple[Joint, ...] = ()
     thrusters: tuple[Thruster, ...] = ()
-    no_collision: tuple[tuple[int, int], ...] = ()  # pairs kept apart beyond joined ones
     kinetix_indices: tuple[int, ...] = field(default=(), compare=False)
 
     @property
@@ -137,12 +135,14 @@ class Scene:
         return [i for i, b in enumerate(self.bodies) if b.role == role]
 
     def collision_matrix(self) -> list[list[bool]]:
-        """Kinetix's pair matrix: True where two bodies may collide (modes aside)."""
+        """Kinetix's pair matrix: True where two bodies may collide (modes aside).
+
+        As Kinetix's level loader computes it, from the joints alone: a level file's stored
+        matrix is not read.
+        """
         linked = components(len(self.bodies), [(j.a, j.b) for j in self.joints])
-        apart = {frozenset(p) for p in self.no_collision}
         n = len(self.bodies)
-        return [[i != k and linked[i] != linked[k] and frozenset((i, k)) not in apart
-                 for k in range(n)] for i in range(n)]
+        return [[i != k and linked[i] != linked[k] for k in range(n)] for i in range(n)]
 
     def to_json(self) -> str:
         """Compact readable JSON: one line per body, joint and thruster."""
@@ -152,7 +152,6 @@ class Scene:
             "bodies": [_line(b) for b in self.bodies],
             "joints": [_line(j) for j in self.joints],
             "thrusters": [_line(t) for t in self.thrusters],
-            "no_collision": [json.dumps(list(p)) for p in self.no_collision],
         }
         for n, (key, rows) in enumerate(lists.items()):
             end = "," if n < len(lists) - 1 else ""
@@ -184,7 +183,6 @@ class Scene:
             bodies=tuple(body(b) for b in d["bodies"]),
             joints=tuple(joint(j) for j in d.get("joints", ())),
             thrusters=tuple(thruster(t) for t in d.get("thrusters", ())),
-            no_collision=tuple(tuple(p) for p in d.get("no_collision", ())),
             kinetix_indices=tuple(d.get("kinetix_indices", ())),
         )
 

@@ -1,5 +1,6 @@
-"""The fidelity comparison against the original Kinetix: its command's argument errors (fast)
-and, where the reference venv is installed, the comparison itself on one level (slow)."""
+"""The fidelity comparison against the original Kinetix: its commands' argument errors and the
+state conversions (fast) and, where the reference venv is installed, the comparison itself on
+one level and the reference as a torchrl env (slow)."""
 
 from __future__ import annotations
 
@@ -8,10 +9,12 @@ import json
 import numpy as np
 import pytest
 
-from rapac_rl.cli import kinetix_fidelity
-from rapac_rl.envs.kinetix.batch import SceneBatch
+from rapac_rl.cli import kinetix_fidelity, kinetix_reference_eval
+from rapac_rl.envs.kinetix.batch import SceneBatch, body_poses
+from rapac_rl.envs.kinetix.env import execute_action
 from rapac_rl.envs.kinetix.fidelity import action_sequences, drift
 from rapac_rl.envs.kinetix.reference import SETUP_HINT, reference_available
+from rapac_rl.envs.kinetix.reference_env import ReferenceKinetixEnv, rigid_state
 
 needs_reference = pytest.mark.skipif(
     not reference_available(), reason=f"the Kinetix reference venv or its level files are missing: {SETUP_HINT}")
@@ -77,3 +80,44 @@ def test_port_follows_the_reference_on_hard_lunar_lander(tmp_path):
     # it dies on the red floor in the same control step (before the first-touch reward rule the
     # port forgot a touch that lasted one substep only and died a step later)
     assert result["ends"][0]["port"] == result["ends"][0]["reference"] == [25, "death"]
+
+
+def test_rigid_state_recovers_merged_bodies_from_their_shapes():
+    """The reference reports every shape; welded ones (the lander's legs) make one port body."""
+    sim = SceneBatch("hard_lunar_lander", 2)
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        sim.step(execute_action(rng.uniform(-1, 1, size=(2, 6))))
+    state = sim.get_state()
+    poses = body_poses(sim.plan, state)
+    shapes = {"position": poses["position"], "rotation": poses["angle"], "velocity": poses["velocity"],
+              "angular_velocity": poses["angular_velocity"]}
+    recovered = rigid_state(sim.plan, shapes)
+    assert sim.plan.num_dynamic < len(sim.plan.dynamic_shapes)
+    np.testing.assert_allclose(recovered[..., [0, 1, 3, 4, 5]], state[..., [0, 1, 3, 4, 5]], atol=1e-9)
+    np.testing.assert_allclose(np.cos(recovered[..., 2] - state[..., 2]), 1.0, atol=1e-12)
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--methods", "nope"], "--methods nope: not Kinetix methods"),
+    (["--delays", "0-9"], "--delays [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]: each must be <= K = 4"),
+    (["--levels", "moon"], "argument --levels: invalid choice: 'moon'"),
+])
+def test_reference_eval_argument_errors(argv, message, capsys):
+    with pytest.raises(SystemExit) as refused:
+        kinetix_reference_eval.parse_args(argv)
+    err = capsys.readouterr().err
+    assert refused.value.code == 2 and message in err
+
+
+@pytest.mark.slow
+@needs_reference
+def test_reference_env_runs_a_delayed_policy_with_the_ports_specs():
+    from torchrl.envs.utils import check_env_specs
+
+    env = ReferenceKinetixEnv("cartpole_thrust", num_envs=2, seed=0)
+    check_env_specs(env)
+    rollout = env.rollout(60, break_when_any_done=False)
+    # zero actions: the pole falls onto the red floor at step 50 in both simulators
+    assert rollout["next", "terminated"][:, :50].sum() == 0 and rollout["next", "terminated"][:, 49:51].any()
+    env.close()

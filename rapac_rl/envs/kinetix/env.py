@@ -155,9 +155,9 @@ class KinetixEnv(EnvBase):
     def reset_copies(self, env_ids: Sequence[int] | None = None) -> np.ndarray:
         """Restarts the chosen copies (all by default); returns every copy's observation [N, O]."""
         ids = np.arange(self.batch_size[0]) if env_ids is None else np.asarray(env_ids, dtype=np.int64)
-        self.sim.reset(ids)
+        self._restart(ids)
         self._steps[ids] = 0
-        return self.observe(self.sim.get_state())
+        return self.observe(self._physical_state())
 
     def step_copies(self, action: np.ndarray, noise_generator: np.random.Generator) -> ControlStep:
         """One control step of every copy with ``action`` [N, 6]: noise from ``noise_generator``, clipping, physics, reward."""
@@ -165,15 +165,26 @@ class KinetixEnv(EnvBase):
         if self.action_noise:
             action += noise_generator.normal(0.0, self.action_noise, size=action.shape)
         execute_action(action)
-        reward = self.sim.step(action)
+        reward = self._advance(action)
         self._steps += 1
-        state = self.sim.get_state()
+        state = self._physical_state()
         terminated = reward != 0.0
         success = reward > 0.0
         truncated = (self._steps >= self.max_steps) & ~terminated
         if self.dense_reward:
             reward = reward - np.where(success, 0.0, self._distance(state) * DENSE_SCALE)
         return ControlStep(self.observe(state), action.astype(np.float32), reward, terminated, truncated, success)
+
+    # the simulator behind the control step (the reference env swaps in the original Kinetix)
+    def _restart(self, env_ids: np.ndarray) -> None:
+        self.sim.reset(env_ids)
+
+    def _advance(self, action: np.ndarray) -> np.ndarray:
+        """One control step under the executed ``action`` [N, 6]; returns the sparse reward [N]."""
+        return self.sim.step(action)
+
+    def _physical_state(self) -> np.ndarray:
+        return self.sim.get_state()
 
     def _output(self, observation: np.ndarray, applied_action: np.ndarray, **entries) -> TensorDict:
         entries["observation"] = torch.from_numpy(observation)

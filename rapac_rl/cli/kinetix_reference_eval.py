@@ -1,0 +1,134 @@
+"""``python -m rapac_rl.cli.kinetix_reference_eval``: the port's trained policies in the original Kinetix.
+
+For each level, method and delay d, runs the method's checkpoints through the same
+``DelayedActionChunk`` (H, K, action noise and alignment as ``python -m rapac_rl.eval``
+uses on Kinetix) in the pymunk port and in the original Kinetix
+(:class:`~rapac_rl.envs.kinetix.reference_env.ReferenceKinetixEnv`, a subprocess of the
+reference venv made by ``scripts/kinetix_reference_setup.sh``), with the same seeds, and
+writes both success rates to ``<out>/<tag>.json`` and ``<out>/<tag>.txt`` (atomically,
+after every cell). A policy that keeps its success and its delay sensitivity in the
+original is evidence that the port is faithful.
+
+Example (from a shell):
+    python -m rapac_rl.cli.kinetix_reference_eval --levels cartpole_thrust --methods naive,rapac \\
+        --delays 0-4 --episodes 50 --tag policies
+"""
+
+from __future__ import annotations
+
+import functools
+import shlex
+import sys
+from pathlib import Path
+
+from rapac_rl.arguments import ArgumentParser, fail, int_list, one_line_errors, positive_int
+from rapac_rl.atomic_files import atomic_write, write_json_atomic
+
+SIMULATORS = ("port", "reference")
+
+
+def parse_args(argv: list[str] | None = None):
+    from rapac_rl.envs.kinetix import LEVELS
+    from rapac_rl.profiles import KINETIX
+
+    parser = ArgumentParser(prog="python -m rapac_rl.cli.kinetix_reference_eval",
+                            description="Success versus delay of trained policies in the pymunk port "
+                                        "and in the original Kinetix.")
+    parser.add_argument("--levels", nargs="+", default=["cartpole_thrust"], metavar="LEVEL", choices=LEVELS,
+                        help="levels, space-separated (default: cartpole_thrust, the one shipped with checkpoints)")
+    parser.add_argument("--methods", default="naive,rapac",
+                        help="comma-separated methods of python -m rapac_rl.eval (default: naive,rapac)")
+    parser.add_argument("--delays", type=int_list, default=list(KINETIX.delays),
+                        help=f"delays d, each in 0..{KINETIX.execute}, e.g. 0-4 (default: 0-4)")
+    parser.add_argument("--episodes", type=positive_int, default=50, help="episodes per cell, >= 1 (default: 50)")
+    parser.add_argument("--num-envs", type=positive_int, default=25, help="env copies per cell (default: 25)")
+    parser.add_argument("--seed", type=int, default=0, help="checkpoint seed and rollout seed (default: 0)")
+    parser.add_argument("--checkpoints", type=Path, default=Path("pretrained"),
+                        help="checkpoint root, as python -m rapac_rl.eval (default: pretrained)")
+    parser.add_argument("--out", type=Path, default=Path("results/kinetix_fidelity"),
+                        help="folder for <tag>.json and <tag>.txt (default: results/kinetix_fidelity)")
+    parser.add_argument("--tag", default="policies", help="name of the result files (default: policies)")
+    args = parser.parse_args(argv)
+    args.methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+    from rapac_rl.methods import methods_for
+
+    known = methods_for("kinetix/cartpole_thrust")
+    unknown = [m for m in args.methods if m not in known]
+    if unknown or not args.methods:
+        parser.error(f"--methods {','.join(args.methods) or repr('')}: not Kinetix methods; choose of {', '.join(known)}")
+    if any(d > KINETIX.execute for d in args.delays):
+        parser.error(f"--delays {args.delays}: each must be <= K = {KINETIX.execute}")
+    if not args.tag or "/" in args.tag:
+        parser.error(f"--tag {args.tag!r}: need a plain file name")
+    return args
+
+
+def delayed_env(level: str, simulator: str, num_envs: int, delay: int, alignment: str, corrector=None):
+    """The level in the port or the reference, with the method's env-side transforms and the executor."""
+    from torchrl.envs import Compose
+
+    from rapac_rl.envs.kinetix import KinetixEnv
+    from rapac_rl.envs.kinetix.reference_env import ReferenceKinetixEnv
+    from rapac_rl.profiles import KINETIX
+    from rapac_rl.transforms import DelayedActionChunk
+
+    kind = ReferenceKinetixEnv if simulator == "reference" else KinetixEnv
+    env = kind(level, num_envs, action_noise=KINETIX.action_noise)
+    executor = DelayedActionChunk(KINETIX.horizon, KINETIX.execute, delay, alignment=alignment)
+    return env.append_transform(Compose(corrector(), executor) if corrector else executor)
+
+
+def table(results: dict) -> str:
+    """The readable table of a results dict (what ``<tag>.txt`` holds)."""
+    lines = [f"$ {results['command']}", "success rate [standard error] per delay d, port | reference", ""]
+    delays = results["delays"]
+    lines.append(f"{'level':18} {'method':8} " + " ".join(f"{'d=' + str(d):>25}" for d in delays))
+    for level, methods in results["levels"].items():
+        for method, cells in methods.items():
+            row = []
+            for d in delays:
+                pair = [cells.get(f"{sim}/{d}") for sim in SIMULATORS]
+                row.append(" | ".join("-" if c is None else f"{c['success_rate']:.2f} [{c['success_se']:.2f}]"
+                                      for c in pair))
+            lines.append(f"{level:18} {method:8} " + " ".join(f"{r:>25}" for r in row))
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = parse_args(argv)
+    from rapac_rl.envs.kinetix.reference import ReferenceError, reference_available
+    from rapac_rl.methods import MethodContext, methods_for
+    from rapac_rl.profiles import KINETIX
+    from rapac_rl.rollouts import collect_episodes, success_rate
+
+    if not reference_available():
+        raise fail("the Kinetix reference is not installed: run scripts/kinetix_reference_setup.sh")
+    command = "python -m rapac_rl.cli.kinetix_reference_eval " + shlex.join(sys.argv[1:] if argv is None else argv)
+    results = {"command": command, "delays": args.delays, "episodes": args.episodes, "levels": {}}
+    for level in args.levels:
+        task = f"kinetix/{level}"
+        for method in args.methods:
+            with one_line_errors():
+                built = methods_for(task)[method].build(MethodContext(
+                    task, args.seed, KINETIX.horizon, KINETIX.execute, args.checkpoints, KINETIX.noise_scale))
+            cells = results["levels"].setdefault(level, {}).setdefault(method, {})
+            for delay in args.delays:
+                for simulator in SIMULATORS:
+                    create = functools.partial(delayed_env, level, simulator, args.num_envs, delay,
+                                               built.alignment, built.corrector)
+                    try:
+                        records = collect_episodes(create, built.actor, args.episodes, seed=args.seed,
+                                                   description=f"{level} {method} d={delay} {simulator}")
+                    except ReferenceError as error:
+                        raise fail(str(error)) from None
+                    rate, se = success_rate(records)
+                    cells[f"{simulator}/{delay}"] = {"success_rate": rate, "success_se": se,
+                                                     "mean_length": sum(r.length for r in records) / len(records)}
+                    write_json_atomic(args.out / f"{args.tag}.json", results)
+                    with atomic_write(args.out / f"{args.tag}.txt") as tmp:
+                        tmp.write_text(table(results))
+    print(table(results))
+
+
+if __name__ == "__main__":
+    main()

@@ -31,20 +31,26 @@ def rigid_state(plan: ScenePlan, shapes: dict[str, np.ndarray]) -> np.ndarray:
     """The port's physical state [N, D, 6] (see :data:`~.batch.STATE_FIELDS`) from Kinetix's
     per-shape state (``position``, ``rotation``, ``velocity``, ``angular_velocity``, [N, S, ...]).
 
-    A rigid body that merges welded shapes gets their mass-weighted centroid and velocity
-    and its first shape's rotation and spin (the plan's frame; jax2d's weld is soft, so
-    the welded shapes' spins differ slightly).
+    A rigid body that merges welded shapes gets their centre of mass and its velocity, its
+    first shape's rotation (the plan's frame), and the spin that carries their angular
+    momentum about the centre of mass (jax2d's weld is soft: the welded shapes' own spins
+    differ a little).
     """
-    masses = np.asarray([b.mass for b in plan.scene.bodies])
+    bodies = plan.scene.bodies
     n = shapes["position"].shape[0]
     state = np.zeros((n, plan.num_dynamic, len(STATE_FIELDS)))
     for k, members in enumerate(plan.dynamic_members):
-        m = masses[list(members)]
-        weights = m / m.sum()
-        state[:, k, 0:2] = np.einsum("s,nsc->nc", weights, shapes["position"][:, members])
-        state[:, k, 3:5] = np.einsum("s,nsc->nc", weights, shapes["velocity"][:, members])
-        state[:, k, 2] = shapes["rotation"][:, members[0]]
-        state[:, k, 5] = shapes["angular_velocity"][:, members[0]]
+        idx = list(members)
+        m = np.asarray([bodies[i].mass for i in idx])
+        inertia = np.asarray([bodies[i].inertia for i in idx])
+        centre = np.einsum("s,nsc->nc", m, shapes["position"][:, idx]) / m.sum()
+        velocity = np.einsum("s,nsc->nc", m, shapes["velocity"][:, idx]) / m.sum()
+        arm = shapes["position"][:, idx] - centre[:, None]
+        rel = shapes["velocity"][:, idx] - velocity[:, None]
+        momentum = inertia * shapes["angular_velocity"][:, idx] + m * (arm[..., 0] * rel[..., 1] - arm[..., 1] * rel[..., 0])
+        state[:, k, 0:2], state[:, k, 3:5] = centre, velocity
+        state[:, k, 2] = shapes["rotation"][:, idx[0]]
+        state[:, k, 5] = momentum.sum(axis=1) / plan.dynamic_moment[k]
     return state
 
 

@@ -36,6 +36,14 @@ def test_argument_errors_name_the_bad_value(argv, message, capsys):
     assert refused.value.code == 2 and message in err and "--help" in err
 
 
+def test_replay_counts_the_records_that_still_end_as_recorded(tmp_path):
+    kinetix_fidelity.main(["--replay", "--levels", "cartpole_thrust", "--sequences", "2",
+                           "--out", str(tmp_path), "--tag", "r"])
+    result = json.loads((tmp_path / "r.json").read_text())["levels"]["cartpole_thrust"]
+    assert result == {"episodes": 2, "as_recorded": 2, "changed": []}
+    assert "cartpole_thrust       2/2" in (tmp_path / "r.txt").read_text()
+
+
 def test_help_runs(capsys):
     with pytest.raises(SystemExit) as done:
         kinetix_fidelity.parse_args(["--help"])

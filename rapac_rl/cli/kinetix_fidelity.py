@@ -58,6 +58,9 @@ def parse_args(argv: list[str] | None = None):
     parser.add_argument("--out", type=Path, default=Path("results/kinetix_fidelity"),
                         help="folder for <tag>.json and <tag>.txt (default: results/kinetix_fidelity)")
     parser.add_argument("--tag", default="fidelity", help="name of the result files (default: fidelity)")
+    parser.add_argument("--replay", action="store_true",
+                        help="only replay the first --sequences episodes of each level's action record in the "
+                             "port and count those that still end as recorded (no reference needed)")
     args = parser.parse_args(argv)
     if args.steps > 256:
         parser.error(f"--steps {args.steps}: an episode has at most 256 steps")
@@ -65,7 +68,7 @@ def parse_args(argv: list[str] | None = None):
         parser.error(f"--marks {' '.join(map(str, args.marks))}: every mark must be <= --steps {args.steps}")
     if not args.tag or "/" in args.tag:
         parser.error(f"--tag {args.tag!r}: need a plain file name")
-    if "recorded" in args.kinds:
+    if "recorded" in args.kinds or args.replay:
         missing = [lv for lv in args.levels if not (args.records / f"{lv}.npz").exists()]
         if missing:
             parser.error(f"--records {args.records}: no action record for {' '.join(missing)}")
@@ -136,18 +139,49 @@ def table(results: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _write(out: Path, tag: str, results: dict) -> None:
+def replay_table(results: dict) -> str:
+    """The readable table of a ``--replay`` results dict."""
+    lines = [f"$ {results['command']}", "recorded demonstrations replayed in the port: episodes that end as "
+             "recorded (same length and outcome)", ""]
+    for level, r in results["levels"].items():
+        changed = ", ".join(f"ep{c['episode']} {c['record'][0]}{c['record'][1][0].upper()}->"
+                            f"{c['port_replay'][0]}{c['port_replay'][1][0].upper()}" for c in r["changed"][:6])
+        more = f" (+{len(r['changed']) - 6} more)" if len(r["changed"]) > 6 else ""
+        lines.append(f"{level:18} {r['as_recorded']:>4}/{r['episodes']:<4} {changed}{more}")
+    return "\n".join(lines) + "\n"
+
+
+def replay(args) -> dict:
+    """Replays each level's recorded episodes in the port (``--replay``); returns the results."""
+    command = "python -m rapac_rl.cli.kinetix_fidelity " + shlex.join(args.argv)
+    results = {"command": command, "levels": {}}
+    for level in args.levels:
+        _, replays = recorded_actions(args.records / f"{level}.npz", args.sequences)
+        same = [r["record"][0] == r["port_replay"][0]
+                and (r["record"][1] == "success") == (r["port_replay"][1] == "success") for r in replays]
+        results["levels"][level] = {"episodes": len(replays), "as_recorded": sum(same),
+                                    "changed": [r for r, ok in zip(replays, same) if not ok]}
+        _write(args.out, args.tag, results, replay_table)
+        print(f"{level}: {sum(same)}/{len(replays)} as recorded", flush=True)
+    return results
+
+
+def _write(out: Path, tag: str, results: dict, render=table) -> None:
     write_json_atomic(out / f"{tag}.json", results)
     with atomic_write(out / f"{tag}.txt") as tmp:
-        tmp.write_text(table(results))
+        tmp.write_text(render(results))
 
 
 def main(argv: list[str] | None = None) -> None:
     args = parse_args(argv)
+    args.argv = sys.argv[1:] if argv is None else argv
+    if args.replay:
+        print(replay_table(replay(args)))
+        return
     from rapac_rl.envs.kinetix.fidelity import action_sequences, compare_level
     from rapac_rl.envs.kinetix.reference import ReferenceError, ReferenceKinetix
 
-    command = "python -m rapac_rl.cli.kinetix_fidelity " + shlex.join(sys.argv[1:] if argv is None else argv)
+    command = "python -m rapac_rl.cli.kinetix_fidelity " + shlex.join(args.argv)
     results = {"command": command, "marks": args.marks, "levels": {}}
     count = sum({"zero": 1}.get(k, args.sequences) for k in args.kinds)
     try:

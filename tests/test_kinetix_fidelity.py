@@ -8,6 +8,7 @@ import json
 
 import numpy as np
 import pytest
+import torch
 
 from rapac_rl.cli import kinetix_fidelity, kinetix_reference_eval
 from rapac_rl.envs.kinetix.batch import SceneBatch, body_poses
@@ -123,9 +124,10 @@ def test_reference_eval_argument_errors(argv, message, capsys):
 def test_reference_env_runs_a_delayed_policy_with_the_ports_specs():
     from torchrl.envs.utils import check_env_specs
 
-    env = ReferenceKinetixEnv("cartpole_thrust", num_envs=2, seed=0)
+    env = ReferenceKinetixEnv("cartpole_thrust", num_envs=2, seed=0, action_noise=0.0)
     check_env_specs(env)
-    rollout = env.rollout(60, break_when_any_done=False)
-    # zero actions: the pole falls onto the red floor at step 50 in both simulators
-    assert rollout["next", "terminated"][:, :50].sum() == 0 and rollout["next", "terminated"][:, 49:51].any()
+    rollout = env.rollout(60, lambda td: td.set("action", torch.zeros(2, 6)), break_when_any_done=False)
+    # zero actions: the pole falls onto the red floor at step 50, as in the port (results/kinetix_fidelity)
+    ends = rollout["next", "terminated"][..., 0].nonzero()[:, 1].tolist()
+    assert ends == [49, 49] and not rollout["next", "success"].any()
     env.close()

@@ -334,7 +334,8 @@ def test_ctrl_c_in_training_saves_and_the_resumed_run_continues_its_log(tmp_path
 # 8. ------------------------------------------------------------------ --help
 COMMANDS = ["rapac_rl.eval", "rapac_rl.train", "rapac_rl.demos", "rapac_rl.export", "rapac_rl.cli.kinetix_expert_eval",
             "rapac_rl.cli.robomimic_expert_eval", "rapac_rl.cli.kinetix_levels", "rapac_rl.cli.kinetix_pictures",
-            "rapac_rl.envs.robomimic.record", "rapac_rl.serve", "rapac_rl.cli.latency_proxy"]
+            "rapac_rl.envs.robomimic.record", "rapac_rl.serve", "rapac_rl.cli.latency_proxy",
+            "rapac_rl.cli.kinetix_fidelity", "rapac_rl.cli.kinetix_reference_eval"]
 
 
 @pytest.mark.parametrize("module", COMMANDS)

@@ -28,11 +28,7 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as error:
         raise SystemExit(f"error: {error}") from None
     proxy = LatencyProxy(host, int(port), latency, host=args.host, port=args.port, seed=args.seed)
-    print(f"proxy ws://{args.host}:{args.port} -> {args.target}, one-way {latency}; Ctrl-C stops", flush=True)
-    try:
-        proxy.serve_forever()
-    except KeyboardInterrupt:
-        pass
+    proxy.serve_forever(f"proxy ws://{args.host}:{args.port} -> {args.target}, one-way {latency}; Ctrl-C stops")
     return 0
 
 

@@ -68,12 +68,8 @@ def main(argv: list[str] | None = None) -> int:
     server = PolicyServer(actor, actor_metadata(actor, task=task, seed=args.seed), host=args.host, port=args.port,
                           max_request_bytes=args.max_request_bytes)
     meta = server.metadata
-    print(f"serving {meta['method']} ({args.checkpoint}, {task}, alignment {meta['alignment']}, H={meta['horizon']}) "
-          f"on ws://{args.host}:{args.port}; Ctrl-C stops", flush=True)
-    try:
-        server.serve_forever()
-    except KeyboardInterrupt:
-        pass
+    server.serve_forever(f"serving {meta['method']} ({args.checkpoint}, {task}, alignment {meta['alignment']}, "
+                         f"H={meta['horizon']}) on ws://{args.host}:{args.port}; Ctrl-C stops")
     return 0
 
 

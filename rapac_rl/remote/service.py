@@ -45,9 +45,14 @@ class BackgroundService:
                 ready.set()
             await self._stopped.wait()
 
-    def serve_forever(self) -> None:
-        """Serves in this thread until interrupted."""
-        asyncio.run(self._serve())
+    def serve_forever(self, banner: str | None = None) -> None:
+        """Serves in this thread until Ctrl-C, printing ``banner`` (if given) first."""
+        if banner is not None:
+            print(banner, flush=True)
+        try:
+            asyncio.run(self._serve())
+        except KeyboardInterrupt:
+            pass
 
     def start(self):
         """Serves in a background thread; returns self once it listens."""

@@ -55,7 +55,9 @@ def method_name(actor: TensorDictModuleBase) -> str:
     if isinstance(actor, RTCActor):
         return "rtc" if actor.config.mask == "soft" else "rtc-hard"
     if isinstance(actor, RAPACActor):
-        return "rapac" if actor.config.variant == "full" else f"rapac-{actor.config.variant}"
+        if actor.config.variant != "full":
+            return f"rapac-{actor.config.variant}"
+        return "rapac-bypass" if actor.bypass_when_empty else "rapac"
     return "a2c2" if isinstance(actor, A2C2Actor) else "naive"
 
 

@@ -34,6 +34,23 @@ def test_eval_writes_results_and_plot_and_resumes(tmp_path, capsys):
     assert (tmp_path / "results.json").read_text() == before
 
 
+def test_stored_only_tables_the_stored_cells_and_runs_none(tmp_path, capsys):
+    with pytest.raises(SystemExit, match="none of the 4 cells asked for is stored"):
+        run_eval(tmp_path, "--stored-only")
+    assert main(["--task", "gym/Pendulum-v1", "--delays", "0", "--seeds", "0", "--episodes", "4", "--num-envs", "2",
+                 "--methods", "naive", "--out", str(tmp_path)]) == 0
+    before = (tmp_path / "results.json").read_text()
+    capsys.readouterr()
+    assert run_eval(tmp_path, "--stored-only") == 0
+    out = capsys.readouterr().out
+    assert "--stored-only: 3 missing cells are not run" in out
+    naive = next(line for line in out.splitlines() if "  Naive " in line)
+    rate = json.loads(before)[0]["success_rate"]
+    assert naive.split()[2] == f"{rate:.3f}" and naive.split()[-1] == "-"
+    assert "Pending-aware" not in out  # a method with no stored cell has no row
+    assert (tmp_path / "results.json").read_text() == before
+
+
 def cell(**entries):
     """A full cell identity with the given entries."""
     return {"task": "a", "method": "m", "delay": 0, "seed": 0, "episodes": 10, "horizon": 8, "execute": 4,

@@ -186,6 +186,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "the shipped set)")
     parser.add_argument("--overwrite", action="store_true",
                         help="run every cell again, replacing the stored records of the same cells")
+    parser.add_argument("--stored-only", action="store_true",
+                        help="run no cell: print the table and draw the plot of the cells already stored in "
+                             "OUT/results.json (a sweep in progress; a missing cell shows as -)")
     parser.add_argument("--ablation", action="store_true",
                         help="run the cumulative variants of the paper's Table I instead of --methods and print that table")
     add_backend_arguments(parser)
@@ -512,7 +515,9 @@ def report(work: Plan, store) -> None:
     from rapac_rl.results import format_ablation_table, format_table, plot_success_vs_delay, summarize
 
     args = work.args
-    records = [store.find(c) for c in work.cells]
+    records = [r for r in map(store.find, work.cells) if r is not None]
+    if not records:
+        raise SystemExit(f"error: none of the {len(work.cells)} cells asked for is stored in {store.path}")
     labels = {m: methods_for(work.tasks[0])[m].label for m in work.methods}
     summary = summarize(records)
     print(format_table(summary, args.delays, labels))
@@ -549,6 +554,9 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     store = ResultStore(work.out / "results.json")
     todo = cells_to_run(store, work.cells, args.overwrite)
+    if args.stored_only:
+        print(f"--stored-only: {len(todo)} missing cells are not run")
+        todo = []
     try:
         run_cells(work, store, todo)
     except KeyboardInterrupt:

@@ -212,8 +212,6 @@ class RAPACActor(GeneratorActor):
         pending, mask = self.normalize_pending(tensordict.get(self.pending_keys[0]), tensordict.get(self.pending_keys[1]))
         if not self.bypass_when_empty:
             return self._compensated(obs, noise, pending, mask)
-        if self.is_merged:
-            raise RuntimeError("a merged RAPACActor cannot bypass its pathway; use the unmerged actor")
         empty = ~mask.any(-1)
         if not empty.any():
             return self._compensated(obs, noise, pending, mask)

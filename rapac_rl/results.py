@@ -17,19 +17,22 @@ from rapac_rl.atomic_files import atomic_write, write_json_atomic
 from rapac_rl.extras import extra_required
 
 
-PROTOCOL = 2
+PROTOCOL = 3
 """The version of the evaluation protocol: how a cell's episodes run beyond what its settings say.
 
 1 (records without a ``protocol`` entry): the collector reset its envs before seeding them, so
 the first episode of every env copy started from an unseeded state; on gym/Pendulum-v1 that
 state came from fresh OS entropy and no two runs gave the same numbers. 2: every episode
 starts seeded. Kinetix resets draw no random numbers, so there protocol 1 gave protocol 2's
-numbers (docs/eval.md, "Cell identity"). Raise it with every change that alters the numbers
-the same settings give (executor, rollouts, simulators, policies' sampling).
+numbers (docs/eval.md, "Cell identity"). 3: the Kinetix port's fidelity fixes (poses at the
+end of the physics step, the first non-zero substep's reward, h17_unicycle's gravity,
+catcher_v3's collision pairs; docs/kinetix.md). Raise it with every change that alters the
+numbers the same settings give (executor, rollouts, simulators, policies' sampling), and say
+in :data:`CHANGED_BY` on which tasks it does.
 """
 
-SAME_AS_CURRENT = {1: ("kinetix/",)}
-"""Per older protocol, the task prefixes on which it gives the current protocol's numbers."""
+CHANGED_BY = {2: ("gym/", "robomimic/"), 3: ("kinetix/",)}
+"""Per protocol, the task prefixes on which it gives other numbers than the protocol before it."""
 
 IDENTITY = ("task", "method", "delay", "seed", "episodes", "horizon", "execute", "action_noise",
             "noise_scale", "num_envs", "workers", "protocol", "checkpoints", "sampler", "estimator", "remote",
@@ -56,8 +59,8 @@ def differences(stored: dict, wanted: dict) -> list[str]:
 
     Checkpoints are compared on their hashes alone (a cell recorded in another checkout
     names them by other paths); a record older than checkpoint hashes (no ``checkpoints``)
-    is compared on the checkpoint file it names; one of an older protocol counts as current on the tasks where that
-    protocol gave the same numbers (:data:`SAME_AS_CURRENT`).
+    is compared on the checkpoint file it names; one of an older protocol counts as current on the tasks
+    that no later protocol changed (:data:`CHANGED_BY`).
     """
     differ = []
     for name in IDENTITY:
@@ -66,11 +69,17 @@ def differences(stored: dict, wanted: dict) -> list[str]:
             have, want = stored.get("checkpoint"), wanted.get("checkpoint")
         elif name == "checkpoints":  # the files' contents decide, not where a checkout keeps them
             have, want = sorted(have.values()), sorted(want.values())
-        if name == "protocol" and stored["task"].startswith(SAME_AS_CURRENT.get(have, ())):
+        if name == "protocol" and same_numbers(stored["task"], have, want):
             have = want
         if have != want:
             differ.append(name)
     return differ
+
+
+def same_numbers(task: str, protocol: int, other: int) -> bool:
+    """Whether ``task``'s cells come out the same under two protocol versions."""
+    low, high = sorted((protocol, other))
+    return not any(task.startswith(CHANGED_BY.get(version, ())) for version in range(low + 1, high + 1))
 
 
 def is_legacy(record: dict) -> bool:

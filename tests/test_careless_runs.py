@@ -119,14 +119,16 @@ def _retrain_in_place(path: Path) -> None:
 
 def test_committed_records_from_before_cell_identity_are_matched_on_what_they_store():
     """The committed Kinetix records have no protocol, num_envs, workers or checkpoint hashes: they are
-    matched on the settings they store plus the defaults of their time, never on less."""
+    matched on the settings they store plus the defaults of their time, never on less; protocol 2 gave
+    their numbers on Kinetix, the port's fidelity fixes (protocol 3) do not."""
     store = ResultStore(ROOT / "results" / "kinetix" / "results.json")
     old = store.records[0]
     assert "protocol" not in old and "checkpoints" not in old and "noise_scale" not in old
     cell = {k: old[k] for k in ("task", "method", "delay", "seed", "episodes", "horizon", "execute", "action_noise")}
-    cell |= {"noise_scale": 1.0, "num_envs": 25, "workers": 1, "protocol": PROTOCOL, "checkpoint": old["checkpoint"],
+    cell |= {"noise_scale": 1.0, "num_envs": 25, "workers": 1, "protocol": 2, "checkpoint": old["checkpoint"],
              "checkpoints": {old["checkpoint"]: "0" * 64}}
     assert store.find(cell) is old
+    assert [names for r, names in store.variants(cell | {"protocol": PROTOCOL}) if r is old] == [["protocol"]]
     for changed, name in ((dict(num_envs=10), "num_envs"), (dict(episodes=200), "episodes"),
                           (dict(noise_scale=0.0), "noise_scale"), (dict(checkpoint="elsewhere/final.pt"), "checkpoints")):
         assert store.find(cell | changed) is not old

@@ -6,6 +6,7 @@ import doctest
 import importlib
 import json
 import os
+import re
 import subprocess
 import sys
 from dataclasses import replace
@@ -37,14 +38,15 @@ def test_every_method_declares_its_folder_alignment_and_training():
         "naive": ("base", "request", True), "rtc": ("base", "request", True), "rtc-hard": ("base", "request", False),
         "a2c2": ("a2c2", "request", True), "rapac": ("rapac", "response", True),
         "rapac-lora": ("rapac-lora", "request", False), "rapac-target": ("rapac-target", "response", False),
-        "rapac-bypass": ("rapac", "response", False)}
+        "rapac-delay": ("rapac-delay", "response", False), "rapac-bypass": ("rapac", "response", False)}
     assert methods_for("robomimic/can") == learned
     pendulum = methods_for("gym/Pendulum-v1")
     assert {n: (m.folder, m.alignment) for n, m in pendulum.items()} == {
         "naive": (None, "request"), "pending-aware": (None, "response"), "response-blind": (None, "response")}
     assert {n: (t.kind, t.needs_base, t.fixed.get("variant")) for n, t in trainings().items()} == {
         "base": ("base", False, None), "a2c2": ("a2c2", True, None), "rapac": ("rapac", True, "full"),
-        "rapac-lora": ("rapac", True, "lora"), "rapac-target": ("rapac", True, "target")}
+        "rapac-lora": ("rapac", True, "lora"), "rapac-target": ("rapac", True, "target"),
+        "rapac-delay": ("rapac", True, "delay")}
     assert learned["a2c2"].corrector is not None and learned["rapac"].corrector is None
     with pytest.raises(ValueError, match="no evaluation methods for task 'gym/CartPole-v1'"):
         methods_for("gym/CartPole-v1")
@@ -101,7 +103,8 @@ def test_train_defaults_are_what_the_pipeline_passed_before_the_profiles():
     robomimic_base = resolved("base", *can)
     assert (robomimic_base.policy, robomimic_base.horizon, robomimic_base.ema, robomimic_base.weight_decay,
             robomimic_base.lr_schedule) == ("dit", 16, True, 1e-3, "cosine")
-    for variant, method in (("full", "rapac"), ("lora", "rapac-lora"), ("target", "rapac-target")):
+    for variant, method in (("full", "rapac"), ("lora", "rapac-lora"), ("target", "rapac-target"),
+                            ("delay", "rapac-delay")):
         old = resolved("rapac", *can, *base, "--variant", variant, "--steps", "1500")
         assert old == resolved(method, *can, *base) and (old.method, old.variant, old.max_delay) == (method, variant, 7)
     pathway = resolved("a2c2", *can, *base)
@@ -231,7 +234,7 @@ def test_a_registered_method_is_trained_evaluated_and_exported(tmp_path, toy_met
     from test_eval_learned import random_demos
 
     assert "toy" in train_parser()._actions[1].choices and "rtc-beta1" in format_methods()
-    assert "rtc-beta1" in eval_parser().format_help()
+    assert "rtc-beta1" in re.sub(r"-\s+", "-", eval_parser().format_help())  # argparse may wrap at the hyphen
     demos = random_demos(tmp_path / "demos")
     seed_dir = tmp_path / "checkpoints" / "kinetix_cartpole_thrust" / "seed0"
     common = ["--task", LEARNED, "--demos", demos, "--steps", "2", "--batch-size", "8", "--no-progress"]

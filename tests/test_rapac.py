@@ -77,7 +77,7 @@ def test_only_encoder_and_lora_train_and_the_base_is_unchanged(tmp_path):
 
 
 @pytest.mark.parametrize("variant, alignment, pending", [("lora", "request", False), ("target", "response", False),
-                                                         ("full", "response", True)])
+                                                         ("delay", "response", True), ("full", "response", True)])
 def test_variants(variant, alignment, pending):
     actor = RAPACActor(tiny_policy(), RAPACConfig(variant=variant))
     assert actor.alignment == alignment

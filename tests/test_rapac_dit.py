@@ -108,8 +108,20 @@ def test_merged_copy_is_close_to_the_unmerged_actor(tmp_path):
         assert torch.allclose(chunk(merged, td), chunk(actor, td), atol=1e-5)
 
 
+def test_the_delay_variant_reads_the_mask_and_not_the_actions(tmp_path):
+    actor, _ = trained_dit_rapac(tmp_path, variant="delay")
+    td = request_td(d=3)
+    other = td.clone()
+    other["pending", "actions"] = torch.where(td["pending", "mask"].unsqueeze(-1), td["pending", "actions"] + 1.0,
+                                              td["pending", "actions"])
+    assert torch.equal(chunk(actor, other), chunk(actor, td))
+    assert not torch.allclose(chunk(actor, request_td(d=4)), chunk(actor, td))
+    full, _ = trained_dit_rapac(tmp_path, variant="full")
+    assert not torch.allclose(chunk(full, other), chunk(full, td))
+
+
 @pytest.mark.parametrize("variant, alignment, pending", [("lora", "request", False), ("target", "response", False),
-                                                         ("full", "response", True)])
+                                                         ("delay", "response", True), ("full", "response", True)])
 def test_variants(variant, alignment, pending):
     actor = RAPACActor(tiny_dit(), RAPACConfig(variant=variant, max_delay=D_MAX))
     assert actor.alignment == alignment

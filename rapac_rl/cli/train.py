@@ -128,7 +128,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--filter-key", help="HDF5 demos: train on mask/<key> only (e.g. train); default: all demos")
     parser.add_argument("--out", required=True, help="output folder (checkpoints, logs)")
     parser.add_argument("--base", help="the base checkpoint a method trains on")
-    parser.add_argument("--variant", choices=("lora", "target", "full"),
+    parser.add_argument("--variant", choices=("lora", "target", "delay", "full"),
                         help="rapac: the Table I variant (rapac --variant lora is rapac-lora; default: full)")
     parser.add_argument("--policy", choices=("flow", "dit"),
                         help="base: flow MLP-Mixer or diffusion transformer (default: the task family's)")

@@ -3,6 +3,9 @@ Table I variants that add its parts one at a time.
 
 - ``rapac-lora``: LoRA on request-aligned targets, no pending input;
 - ``rapac-target``: LoRA on response-aligned targets, no pending input;
+- ``rapac-delay``: ``rapac-target`` told d: the encoder reads the pending slots' validity mask
+  only, not the actions (the paper's "+ target" row, 87% delay-free, must know d; Table I does
+  not say how);
 - ``rapac``: the whole pathway (the pending actions through the encoder);
 - ``rapac-bypass``: ``rapac``'s checkpoint, with the frozen base wherever nothing is pending
   (every request at ``d = 0``): :attr:`~rapac_rl.policies.RAPACActor.bypass_when_empty`.
@@ -62,6 +65,8 @@ RAPAC = _rapac("rapac", "full", "RAPAC-DP", "RAPAC-DP: pending encoder + LoRA, r
 RAPAC_LORA = _rapac("rapac-lora", "lora", "+ LoRA", "ablation: LoRA on request-aligned targets, no pending input", "request")
 RAPAC_TARGET = _rapac("rapac-target", "target", "+ response-aligned target",
                       "ablation: LoRA on response-aligned targets, no pending input", "response")
+RAPAC_DELAY = _rapac("rapac-delay", "delay", "+ response-aligned target, told d",
+                     "ablation: LoRA on response-aligned targets, the encoder told d but not the actions", "response")
 
 
 def bypassing_actor(ctx: MethodContext, path: Path | None) -> RAPACActor:

@@ -28,13 +28,17 @@ class Variant:
     """Trained on response-aligned (shifted) targets."""
     alignment: str
     """How the executor installs its chunks."""
+    values: bool = True
+    """The encoder reads the pending actions' values; False: only their validity mask, which tells it d."""
 
 
 VARIANTS = {
     "lora": Variant(pending=False, shifted=False, alignment="request"),
     "target": Variant(pending=False, shifted=True, alignment="response"),
+    "delay": Variant(pending=True, shifted=True, alignment="response", values=False),
     "full": Variant(pending=True, shifted=True, alignment="response"),
 }
+"""Table I's cumulative rows, and ``"delay"``: response-aligned targets told d (the mask) but not the actions."""
 
 
 @dataclass(frozen=True)
@@ -81,7 +85,7 @@ class RAPACActor(GeneratorActor):
     appended to the transformer's condition memory); the base builds its own encoder
     (``policy.pending_encoder``) and takes the encoder's output as ``condition``.
 
-    Reads the base's observation key and (variant ``"full"``) ``("pending", "actions" | "mask")``,
+    Reads the base's observation key and (variants ``"full"``, ``"delay"``) ``("pending", "actions" | "mask")``,
     writes ``"action_chunk"`` (env units). The pathway is on for every delay, ``d = 0``
     included; inside ``with actor.compensation(False):`` the adapters are off and the
     encoder is skipped, which gives the frozen base's chunk bit for bit for the same noise.
@@ -183,9 +187,12 @@ class RAPACActor(GeneratorActor):
     def pending_condition(self, pending: torch.Tensor, mask: torch.Tensor) -> Any:
         """The encoder's output for the base (its ``condition``) from normalized, zero-padded pending actions.
 
-        None without an encoder (variants ``"lora"`` and ``"target"``).
+        None without an encoder (variants ``"lora"`` and ``"target"``); variant ``"delay"``'s encoder
+        sees zeros for the actions.
         """
-        return None if self.encoder is None else self.encoder(pending, mask)
+        if self.encoder is None:
+            return None
+        return self.encoder(pending if self.config.spec.values else torch.zeros_like(pending), mask)
 
     def normalize_pending(self, pending: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         """Env-unit pending actions and their mask -> normalized actions (empty slots at exactly 0) and mask.

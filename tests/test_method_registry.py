@@ -105,11 +105,11 @@ def test_train_defaults_are_what_the_pipeline_passed_before_the_profiles():
             robomimic_base.lr_schedule) == ("dit", 16, True, 1e-3, "cosine")
     for variant, method in (("full", "rapac"), ("lora", "rapac-lora"), ("target", "rapac-target"),
                             ("delay", "rapac-delay")):
-        old = resolved("rapac", *can, *base, "--variant", variant, "--steps", "1500")
+        old = resolved("rapac", *can, *base, "--variant", variant, "--steps", "4000", "--lr", "5e-4")
         assert old == resolved(method, *can, *base) and (old.method, old.variant, old.max_delay) == (method, variant, 7)
     pathway = resolved("a2c2", *can, *base)
     assert (pathway.steps, pathway.batch_size, pathway.lr, pathway.warmup_steps, pathway.noise_scale) == \
-        (1500, 256, 1e-4, 500, 1.0)
+        (4000, 256, 5e-4, 500, 1.0)
     kinetix = ("--task", LEARNED)
     assert resolved("base", *kinetix) == resolved("base", *kinetix, "--steps", "8000", "--size", "cpu")
     assert resolved("a2c2", *kinetix, *base) == resolved("a2c2", *kinetix, *base, "--steps", "6000",
@@ -166,9 +166,9 @@ def test_pipeline_runs_the_registry_methods_with_the_profile_defaults(tmp_path):
     assert trained[0][3:] == ["--size", "cpu", "--task", "robomimic/can", "--demos", "data/robomimic/can.hdf5",
                               "--seed", "0", "--out", "checkpoints/robomimic_can/seed0/base", "--no-progress"]
     before = {"base": ["--steps", "10000", "--lr", "5e-4", "--batch-size", "128", "--warmup-steps", "250"],
-              "rapac": ["--variant", "full", "--steps", "1500"], "a2c2": ["--steps", "1500"],
-              "rapac-lora": ["--variant", "lora", "--steps", "1500"],
-              "rapac-target": ["--variant", "target", "--steps", "1500"]}
+              "rapac": ["--variant", "full", "--steps", "4000", "--lr", "5e-4"], "a2c2": ["--steps", "4000", "--lr", "5e-4"],
+              "rapac-lora": ["--variant", "lora", "--steps", "4000", "--lr", "5e-4"],
+              "rapac-target": ["--variant", "target", "--steps", "4000", "--lr", "5e-4"]}
     for command in trained:
         method, rest = command[2], command[3:]
         old = "rapac" if method.startswith("rapac") else method

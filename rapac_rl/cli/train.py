@@ -55,7 +55,7 @@ class TrainConfig(Recipe):
         >>> config = resolve_config(build_parser().parse_args(
         ...     ["rapac", "--variant", "lora", "--task", "robomimic/can", "--demos", "d", "--out", "o", "--base", "b"]))
         >>> config.method, config.variant, config.max_delay, config.steps, config.lr, config.ema
-        ('rapac-lora', 'lora', 7, 1500, 0.0001, True)
+        ('rapac-lora', 'lora', 7, 4000, 0.0005, True)
     """
 
     method: str

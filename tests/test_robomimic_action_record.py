@@ -19,7 +19,7 @@ from rapac_rl.cli.robomimic_demos import record  # noqa: E402
 RECORDS = Path(__file__).parents[1] / "demo_records" / "robomimic"
 
 
-@pytest.mark.parametrize("task", ["can", "square"])
+@pytest.mark.parametrize("task", ["can", "square", "transport"])
 def test_committed_record_replays_bit_for_bit(task, tmp_path):
     path = RECORDS / f"{task}.npz"
     if not path.exists():

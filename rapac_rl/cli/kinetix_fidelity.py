@@ -161,12 +161,13 @@ def replay(args) -> dict:
                 and (r["record"][1] == "success") == (r["port_replay"][1] == "success") for r in replays]
         results["levels"][level] = {"episodes": len(replays), "as_recorded": sum(same),
                                     "changed": [r for r, ok in zip(replays, same) if not ok]}
-        _write(args.out, args.tag, results, replay_table)
+        write_results(args.out, args.tag, results, replay_table)
         print(f"{level}: {sum(same)}/{len(replays)} as recorded", flush=True)
     return results
 
 
-def _write(out: Path, tag: str, results: dict, render=table) -> None:
+def write_results(out: Path, tag: str, results: dict, render=table) -> None:
+    """``out/<tag>.json`` and its readable ``out/<tag>.txt`` (``render(results)``), each written atomically."""
     write_json_atomic(out / f"{tag}.json", results)
     with atomic_write(out / f"{tag}.txt") as tmp:
         tmp.write_text(render(results))
@@ -196,7 +197,7 @@ def main(argv: list[str] | None = None) -> None:
                 results["levels"][level] = compare_level(level, seqs, tuple(args.marks), reference)
                 if replays is not None:
                     results["levels"][level]["record_replay"] = replays
-                _write(args.out, args.tag, results)
+                write_results(args.out, args.tag, results)
                 print(f"{level}: done", flush=True)
     except ReferenceError as error:
         raise fail(str(error)) from None

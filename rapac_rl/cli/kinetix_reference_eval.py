@@ -22,7 +22,7 @@ import sys
 from pathlib import Path
 
 from rapac_rl.arguments import ArgumentParser, fail, int_list, one_line_errors, positive_int
-from rapac_rl.atomic_files import atomic_write, write_json_atomic
+from rapac_rl.cli.kinetix_fidelity import write_results
 
 SIMULATORS = ("port", "reference")
 
@@ -124,9 +124,7 @@ def main(argv: list[str] | None = None) -> None:
                     rate, se = success_rate(records)
                     cells[f"{simulator}/{delay}"] = {"success_rate": rate, "success_se": se,
                                                      "mean_length": sum(r.length for r in records) / len(records)}
-                    write_json_atomic(args.out / f"{args.tag}.json", results)
-                    with atomic_write(args.out / f"{args.tag}.txt") as tmp:
-                        tmp.write_text(table(results))
+                    write_results(args.out, args.tag, results, table)
     print(table(results))
 
 

@@ -93,7 +93,7 @@ class RAPACActor(GeneratorActor):
     actions are normalized with the base's action normalizer and zeroed in the empty
     slots, as in training.
 
-    With ``bypass_when_empty = True`` (variant ``"full"``, unmerged) the rows of a request
+    With ``bypass_when_empty = True`` (a variant with an encoder, unmerged) the rows of a request
     with no pending action get the frozen base's chunk, bit for bit at ``d = 0`` where every
     row is empty (method ``rapac-bypass``). A batch that mixes empty and pending rows samples
     them as two batches, so a sampler that draws noise as it goes (DDPM) draws other noise.

@@ -42,7 +42,7 @@ def test_dit_base_with_ema_resumes_exactly_and_adapters_train_on_it(tmp_path, ca
     rapac = load_actor(tmp_path / "rapac" / "final.pt")
     assert isinstance(rapac, RAPACActor) and rapac.config.max_delay == 7 and rapac.alignment == "response"
     pathway = {k: rapac.train_args[k] for k in ("lr", "weight_decay", "warmup_steps", "lr_schedule", "ema")}
-    assert pathway == {"lr": 1e-4, "weight_decay": 1e-3, "warmup_steps": 500, "lr_schedule": "cosine", "ema": True}
+    assert pathway == {"lr": 5e-4, "weight_decay": 1e-3, "warmup_steps": 500, "lr_schedule": "cosine", "ema": True}
     assert main(["rapac", *common(demos, tmp_path / "rapac", 5, "--base", base)]) == 0
     assert read_checkpoint(tmp_path / "rapac" / "final.pt")["train"]["step"] == 5
     assert main(["a2c2", *common(demos, tmp_path / "a2c2", 3, "--base", base)]) == 0

@@ -90,11 +90,11 @@ def recorded_actions(record: Path, episodes: int) -> tuple[list[np.ndarray], lis
     env = KinetixEnv(meta["level"], 1, action_noise=meta["action_noise"], max_steps=meta["max_steps"])
     actions, replays = [], []
     for e in sorted(planned)[:episodes]:
-        env.set_seed(episode_seed(meta["seed"], e))
+        noise = np.random.default_rng(episode_seed(meta["seed"], e))  # as env.set_seed seeds it
         env.reset_copies()
         applied, end = [], [len(planned[e]), "running"]
         for t, a in enumerate(planned[e], start=1):
-            out = env.step_copies(a[None], env._rng)
+            out = env.step_copies(a[None], noise)
             applied.append(out.applied_action[0].astype(np.float64))
             if out.terminated[0] or out.truncated[0]:
                 end = [t, "success" if out.success[0] else "death" if out.terminated[0] else "timeout"]

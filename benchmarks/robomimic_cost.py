@@ -17,11 +17,14 @@ other in this run.
 ``train``: one optimizer step of the base (the ``cpu``-size diffusion transformer) on the
 task's demonstrations, split into drawing the batch from the replay buffer, the loss's
 forward pass, the backward pass, the AdamW step and the EMA update, at a few batch sizes
-and torch thread counts.
+and torch thread counts; with ``--base CHECKPOINT``, also the step of RAPAC-DP's pathway on
+that base (its trainable parameters only, the pending slots drawn as in training).
 
     python benchmarks/robomimic_cost.py profile --task can --episodes 10
     python benchmarks/robomimic_cost.py compare --task can --episodes 50
     python benchmarks/robomimic_cost.py train --task can --demos data/robomimic/can.hdf5
+    python benchmarks/robomimic_cost.py train --task can --demos data/robomimic/can.hdf5 \
+        --base pretrained/robomimic_can/seed0/base/final.pt
 
 ``profile`` and ``compare`` need a base checkpoint under ``--checkpoints``
 (``CHECKPOINTS/robomimic_<task>/seed0/base/final.pt``).
@@ -32,6 +35,7 @@ from __future__ import annotations
 import argparse
 import cProfile
 import functools
+import itertools
 import pstats
 import time
 
@@ -124,49 +128,65 @@ def compare(args) -> None:
     print(f"speed-up {before / after:.2f}x; {args.episodes} episodes per cell")
 
 
+def train_setup(args, kind: str, demos, batch_size: int, generator):
+    """(parameters, replay buffer, loss) of the timed step: the base's, or RAPAC's pathway on ``--base``."""
+    from rapac_rl.data.samples import sample_buffer
+    from rapac_rl.policies import DiffusionPolicy, RAPACActor, RAPACConfig
+    from rapac_rl.policies.checkpoint import load_policy
+
+    if kind == "base":
+        policy = DiffusionPolicy.named("cpu", obs_dim=demos["observation"].shape[-1],
+                                       action_dim=demos["action"].shape[-1], horizon=16)
+        policy.fit_normalizers(demos["observation"], demos["action"])
+        buffer = sample_buffer(demos, 16, 0, batch_size, policy.obs_norm, policy.action_norm, generator,
+                               obs_horizon=policy.obs_horizon)
+        return list(policy.parameters()), buffer, lambda b: policy.loss(b["observation"], b["target", "actions"],
+                                                                        generator=generator)
+    policy = load_policy(args.base, task=f"robomimic/{args.task}")
+    actor = RAPACActor(policy, RAPACConfig(variant="full", max_delay=7))
+    buffer = sample_buffer(demos, policy.config.horizon, actor.config.train_max_delay, batch_size,
+                           policy.obs_norm, policy.action_norm, generator, obs_horizon=policy.obs_horizon)
+    return actor.trainable_parameters(), buffer, lambda b: actor.loss(b, generator)
+
+
 def train(args) -> None:
     import torch
 
-    from rapac_rl.data.samples import sample_buffer
     from rapac_rl.data.task_demos import load_task_demos
-    from rapac_rl.policies import DiffusionPolicy
     from rapac_rl.policies.ema import EMA
 
     demos, _ = load_task_demos(args.demos)
-    print(f"robomimic/{args.task} base 'cpu', {demos.shape[0]:,} demo steps; seconds per step, median of {args.steps}")
+    kinds = ["base"] if args.base is None else ["base", "pathway"]
+    print(f"robomimic/{args.task}: base = a fresh 'cpu' base, pathway = RAPAC-DP's on {args.base}; "
+          f"{demos.shape[0]:,} demo steps; seconds per step, median of {args.steps}")
     columns = ("sample", "forward", "backward", "AdamW", "EMA")
-    print(f"{'threads':>8s}{'batch':>8s}" + "".join(f"{name:>9s}" for name in (*columns, "step")))
-    for threads in args.threads:
+    print(f"{'kind':>8s}{'threads':>8s}{'batch':>8s}" + "".join(f"{name:>9s}" for name in (*columns, "step")))
+    for kind, threads, batch_size in itertools.product(kinds, args.threads, args.batch_sizes):
         torch.set_num_threads(threads)
-        for batch_size in args.batch_sizes:
-            generator = torch.Generator().manual_seed(0)
-            policy = DiffusionPolicy.named("cpu", obs_dim=demos["observation"].shape[-1],
-                                           action_dim=demos["action"].shape[-1], horizon=16)
-            policy.fit_normalizers(demos["observation"], demos["action"])
-            buffer = sample_buffer(demos, 16, 0, batch_size, policy.obs_norm, policy.action_norm, generator,
-                                   obs_horizon=policy.obs_horizon)
-            optimizer = torch.optim.AdamW(policy.parameters(), lr=1e-4, weight_decay=1e-3)
-            ema = EMA(list(policy.parameters()))
-            parts = {name: [] for name in columns}
-            for step in range(args.steps + 2):
-                clock = [time.perf_counter()]
-                batch = buffer.sample()
-                clock.append(time.perf_counter())
-                loss = policy.loss(batch["observation"], batch["target", "actions"], generator=generator)
-                clock.append(time.perf_counter())
-                optimizer.zero_grad(set_to_none=True)
-                loss.backward()
-                clock.append(time.perf_counter())
-                optimizer.step()
-                clock.append(time.perf_counter())
-                ema.update()
-                clock.append(time.perf_counter())
-                if step >= 2:  # the first steps warm the allocator up
-                    for name, start, end in zip(parts, clock, clock[1:]):
-                        parts[name].append(end - start)
-            median = {name: sorted(t)[len(t) // 2] for name, t in parts.items()}
-            print(f"{threads:8d}{batch_size:8d}" + "".join(f"{median[n]:9.3f}" for n in columns)
-                  + f"{sum(median.values()):9.3f}", flush=True)
+        generator = torch.Generator().manual_seed(0)
+        parameters, buffer, loss_of = train_setup(args, kind, demos, batch_size, generator)
+        optimizer = torch.optim.AdamW(parameters, lr=1e-4, weight_decay=1e-3)
+        ema = EMA(parameters)
+        parts = {name: [] for name in columns}
+        for step in range(args.steps + 2):
+            clock = [time.perf_counter()]
+            batch = buffer.sample()
+            clock.append(time.perf_counter())
+            loss = loss_of(batch)
+            clock.append(time.perf_counter())
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            clock.append(time.perf_counter())
+            optimizer.step()
+            clock.append(time.perf_counter())
+            ema.update()
+            clock.append(time.perf_counter())
+            if step >= 2:  # the first steps warm the allocator up
+                for name, start, end in zip(parts, clock, clock[1:]):
+                    parts[name].append(end - start)
+        median = {name: sorted(t)[len(t) // 2] for name, t in parts.items()}
+        print(f"{kind:>8s}{threads:8d}{batch_size:8d}" + "".join(f"{median[n]:9.3f}" for n in columns)
+              + f"{sum(median.values()):9.3f}", flush=True)
 
 
 def main() -> None:
@@ -181,6 +201,7 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2, help="compare: collector processes after (default: %(default)s)")
     parser.add_argument("--checkpoints", default="checkpoints")
     parser.add_argument("--demos", help="train: the task's demonstrations (HDF5)")
+    parser.add_argument("--base", help="train: also time RAPAC-DP's pathway step on this base checkpoint")
     parser.add_argument("--steps", type=int, default=10, help="train: timed steps per setting (default: %(default)s)")
     parser.add_argument("--batch-sizes", type=lambda t: [int(b) for b in t.split(",")], default=[128, 256],
                         help="train: comma-separated (default: 128,256)")

@@ -117,6 +117,29 @@ def test_action_record_rebuilds_the_folder_bit_for_bit(tmp_path):
         {k: v for k, v in meta_replayed.items() if k != "chunks"}
 
 
+def test_a_larger_recording_noise_is_kept_replayed_and_checked(tmp_path):
+    import numpy as np
+
+    from rapac_rl.profiles import KINETIX
+
+    demos.main(ARGS + ["--episodes", "2", "--out", str(tmp_path / "dart"), "--action-noise", "0.5",
+                       "--save-record", str(tmp_path / "dart.npz")])
+    data, meta = load_demos(tmp_path / "dart")
+    assert meta["action_noise"] == 0.5
+    planned, applied = data["planned_action"].numpy(), data["action"].numpy()
+    low = np.where(np.arange(6) < 4, -1.0, 0.0)  # 4 motors in [-1, 1], 2 thrusters in [0, 1]
+    unclipped = (applied > low) & (applied < 1)
+    assert 0.4 < (applied - planned)[unclipped].std() < 0.6  # not the evaluation's 0.1
+    # the replay takes the record's noise without being told; another one is refused
+    demos.main(["kinetix/cartpole_thrust", "--out", str(tmp_path / "replayed"), "--from-record", str(tmp_path / "dart.npz")])
+    assert torch.equal(load_demos(tmp_path / "replayed")[0]["observation"], data["observation"])
+    with pytest.raises(SystemExit, match="records action noise 0.5, not --action-noise 0.1"):
+        demos.main(["kinetix/cartpole_thrust", "--out", str(tmp_path / "x"), "--from-record",
+                    str(tmp_path / "dart.npz"), "--action-noise", str(KINETIX.action_noise)])
+    with pytest.raises(SystemExit, match="another level, seed, expert or action noise"):
+        record(tmp_path / "dart", 3)
+
+
 def test_action_record_refuses_another_level_and_a_diverged_replay(tmp_path):
     import json
 

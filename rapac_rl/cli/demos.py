@@ -20,12 +20,12 @@ import argparse
 import importlib
 from pathlib import Path
 
-from rapac_rl.arguments import ArgumentParser, non_negative_int, positive_int
+from rapac_rl.arguments import ArgumentParser, non_negative_float, non_negative_int, positive_int
 
 PROG = "python -m rapac_rl.demos"
 
 RECORDERS = {
-    "kinetix": ("rapac_rl.cli.kinetix_demos", "record_kinetix", ("chunk", "samples", "horizon")),
+    "kinetix": ("rapac_rl.cli.kinetix_demos", "record_kinetix", ("chunk", "samples", "horizon", "action_noise")),
     "robomimic": ("rapac_rl.cli.robomimic_demos", "record_robomimic", ("keep_failures", "max_attempts")),
 }
 """Per task family: the module and function that record its demonstrations, and the options only it reads."""
@@ -58,6 +58,11 @@ def build_parser(prog: str = PROG) -> argparse.ArgumentParser:
     kinetix.add_argument("--chunk", type=positive_int, help="episodes per stored chunk (default: 10)")
     kinetix.add_argument("--samples", type=int, help="override the planner's sample count")
     kinetix.add_argument("--horizon", type=int, help="override the planning horizon")
+    kinetix.add_argument("--action-noise", type=non_negative_float,
+                         help=f"std of the noise added to every executed action (default: "
+                         f"{PROFILES['kinetix'].action_noise}, the evaluation's, or the record's); larger, the expert "
+                         "is recorded correcting the states the noise leads to (DART): clone its planned actions "
+                         "then (python -m rapac_rl.train --action-key planned_action)")
     robomimic = parser.add_argument_group("robomimic")
     robomimic.add_argument("--keep-failures", action="store_true", default=None, help="keep failed episodes too")
     robomimic.add_argument("--max-attempts", type=positive_int, help="episodes to try in all (default: 4 x --episodes)")

@@ -17,7 +17,9 @@ from it in seconds, bit for bit, with every episode's length and outcome checked
         --from-record demo_records/kinetix/trampoline.npz
 
 Episodes the record lacks (``--episodes`` above its count) are recorded by the expert. The
-executed actions carry the Kinetix profile's action noise (:data:`rapac_rl.profiles.KINETIX`).
+executed actions carry the Kinetix profile's action noise (:data:`rapac_rl.profiles.KINETIX`),
+or ``--action-noise``'s: a larger noise records the expert's planned actions from the states
+the noise pushes it to (DART-style demonstrations), at the same planning cost.
 """
 
 from __future__ import annotations
@@ -31,11 +33,12 @@ DEFAULT_CHUNK = 10
 """Episodes per stored chunk."""
 
 
-def record_episodes(level: str, overrides: dict, seed: int, episodes: list[int],
-                    progress=None, replay: dict | None = None) -> dict[int, dict]:
+def record_episodes(level: str, overrides: dict, seed: int, episodes: list[int], progress=None,
+                    replay: dict | None = None, action_noise: float = KINETIX.action_noise) -> dict[int, dict]:
     """Runs the expert on ``episodes`` (ids) of ``level``; returns id -> per-step records.
 
     Episodes in ``replay`` (id -> planned actions [steps, 6]) are replayed, not planned.
+    ``action_noise`` is the std of the noise on every executed action.
     """
     import torch
 
@@ -46,7 +49,7 @@ def record_episodes(level: str, overrides: dict, seed: int, episodes: list[int],
 
     torch.set_num_threads(1)
     replay = replay or {}
-    env = make_kinetix_env(level, num_envs=1, action_noise=KINETIX.action_noise)
+    env = make_kinetix_env(level, num_envs=1, action_noise=action_noise)
     expert = None
     out = {}
     for episode in episodes:
@@ -94,15 +97,20 @@ def record_kinetix(args: argparse.Namespace) -> None:
             raise fail(f"{args.from_record} records {recorded['level']}, not {level}")
         if args.seed is not None and args.seed != recorded["seed"]:
             raise fail(f"{args.from_record} records run seed {recorded['seed']}, not --seed {args.seed}")
+        if args.action_noise is not None and args.action_noise != recorded["action_noise"]:
+            raise fail(f"{args.from_record} records action noise {recorded['action_noise']}, not "
+                       f"--action-noise {args.action_noise}")
         fresh = record_metadata(recorded)
     else:
+        noise = KINETIX.action_noise if args.action_noise is None else args.action_noise
         fresh = new_metadata(level, args.seed or 0, KINETIX.demos.episodes, expert,
-                             action_noise=KINETIX.action_noise, max_steps=MAX_STEPS)
+                             action_noise=noise, max_steps=MAX_STEPS)
     episodes = args.episodes or (len(replay) if replay else KINETIX.demos.episodes)
     args.out.mkdir(parents=True, exist_ok=True)
     meta = read_metadata(args.out) or fresh
-    if (meta["level"], meta["seed"], meta["expert"]) != (fresh["level"], fresh["seed"], fresh["expert"]):
-        raise fail(f"{args.out} holds demonstrations of another level, seed or expert "
+    run = ("level", "seed", "expert", "action_noise")
+    if [meta[k] for k in run] != [fresh[k] for k in run]:
+        raise fail(f"{args.out} holds demonstrations of another level, seed, expert or action noise "
                    f"than {args.from_record or 'this command'}")
     meta["episodes_requested"] = episodes
     done = finished_episodes(meta)
@@ -123,12 +131,12 @@ def record_kinetix(args: argparse.Namespace) -> None:
 
     if args.workers <= 1:
         for part in chunks:
-            finish(record_episodes(level, overrides, meta["seed"], part,
-                                   progress=lambda _: bar.update(1), replay=replay))
+            finish(record_episodes(level, overrides, meta["seed"], part, progress=lambda _: bar.update(1),
+                                   replay=replay, action_noise=meta["action_noise"]))
     else:
         with ProcessPoolExecutor(args.workers) as pool:
             jobs = [pool.submit(record_episodes, level, overrides, meta["seed"], c, None,
-                                {e: replay[e] for e in c if e in replay}) for c in chunks]
+                                {e: replay[e] for e in c if e in replay}, meta["action_noise"]) for c in chunks]
             for job in jobs:  # in order, so chunks are listed by episode id
                 records = job.result()
                 bar.update(len(records))

@@ -129,24 +129,17 @@ def compare(args) -> None:
 
 
 def train_setup(args, kind: str, demos, batch_size: int, generator):
-    """(parameters, replay buffer, loss) of the timed step: the base's, or RAPAC's pathway on ``--base``."""
-    from rapac_rl.data.samples import sample_buffer
-    from rapac_rl.policies import DiffusionPolicy, RAPACActor, RAPACConfig
-    from rapac_rl.policies.checkpoint import load_policy
+    """(job, config) of the timed step, built as ``python -m rapac_rl.train`` builds it: the
+    base's, or RAPAC-DP's pathway on ``--base``, with the task profile's recipe at ``batch_size``."""
+    from rapac_rl.cli.train import build_parser, resolve_config
+    from rapac_rl.methods import trainings
 
-    if kind == "base":
-        policy = DiffusionPolicy.named("cpu", obs_dim=demos["observation"].shape[-1],
-                                       action_dim=demos["action"].shape[-1], horizon=16)
-        policy.fit_normalizers(demos["observation"], demos["action"])
-        buffer = sample_buffer(demos, 16, 0, batch_size, policy.obs_norm, policy.action_norm, generator,
-                               obs_horizon=policy.obs_horizon)
-        return list(policy.parameters()), buffer, lambda b: policy.loss(b["observation"], b["target", "actions"],
-                                                                        generator=generator)
-    policy = load_policy(args.base, task=f"robomimic/{args.task}")
-    actor = RAPACActor(policy, RAPACConfig(variant="full", max_delay=7))
-    buffer = sample_buffer(demos, policy.config.horizon, actor.config.train_max_delay, batch_size,
-                           policy.obs_norm, policy.action_norm, generator, obs_horizon=policy.obs_horizon)
-    return actor.trainable_parameters(), buffer, lambda b: actor.loss(b, generator)
+    argv = ["base" if kind == "base" else "rapac", "--task", f"robomimic/{args.task}", "--demos", args.demos,
+            "--out", "unused", "--batch-size", str(batch_size)]
+    if kind == "pathway":
+        argv += ["--base", args.base]
+    config = resolve_config(build_parser().parse_args(argv))
+    return trainings()[config.method].job(config, demos, generator), config
 
 
 def train(args) -> None:
@@ -164,15 +157,15 @@ def train(args) -> None:
     for kind, threads, batch_size in itertools.product(kinds, args.threads, args.batch_sizes):
         torch.set_num_threads(threads)
         generator = torch.Generator().manual_seed(0)
-        parameters, buffer, loss_of = train_setup(args, kind, demos, batch_size, generator)
-        optimizer = torch.optim.AdamW(parameters, lr=1e-4, weight_decay=1e-3)
-        ema = EMA(parameters)
+        job, config = train_setup(args, kind, demos, batch_size, generator)
+        optimizer = torch.optim.AdamW(job.params, lr=config.lr, weight_decay=config.weight_decay)
+        ema = EMA(job.params)
         parts = {name: [] for name in columns}
         for step in range(args.steps + 2):
             clock = [time.perf_counter()]
-            batch = buffer.sample()
+            batch = job.buffer.sample()
             clock.append(time.perf_counter())
-            loss = loss_of(batch)
+            loss = job.loss(batch)
             clock.append(time.perf_counter())
             optimizer.zero_grad(set_to_none=True)
             loss.backward()

@@ -140,6 +140,30 @@ def test_a_larger_recording_noise_is_kept_replayed_and_checked(tmp_path):
         record(tmp_path / "dart", 3)
 
 
+def test_an_open_loop_expert_records_whole_plans_and_replays_bit_for_bit(tmp_path):
+    from rapac_rl.data.demo_records import load_record
+
+    demos.main(ARGS + ["--episodes", "2", "--out", str(tmp_path / "open4"), "--replan-every", "4",
+                       "--iterations", "3", "--save-record", str(tmp_path / "open4.npz")])
+    data, meta = load_demos(tmp_path / "open4")
+    assert meta["expert"]["replan_every"] == 4 and meta["expert"]["config"]["planner"]["iterations"] == 3
+    # a plan's knots are held 2 steps, and a plan runs 4 steps: the planned actions come in equal pairs
+    planned = data["planned_action"][:20]
+    assert torch.equal(planned[0::2], planned[1::2])
+    record(tmp_path / "free", 1)
+    free = load_demos(tmp_path / "free")[0]["planned_action"][:20]
+    assert not torch.equal(free[0::2], free[1::2])
+    assert "replan_every" not in read_metadata(tmp_path / "free")["expert"]  # older records still compare equal
+    # the replay serves the executed actions one by one, whatever K was
+    demos.main(["kinetix/cartpole_thrust", "--out", str(tmp_path / "replayed"), "--from-record", str(tmp_path / "open4.npz")])
+    replayed = load_demos(tmp_path / "replayed")[0]
+    for key in data.keys():
+        assert torch.equal(data[key], replayed[key]), key
+    assert load_record(tmp_path / "open4.npz")[1]["expert"]["replan_every"] == 4
+    with pytest.raises(SystemExit, match="another level, seed, expert or action noise"):
+        demos.main(ARGS + ["--episodes", "3", "--out", str(tmp_path / "open4"), "--iterations", "3"])
+
+
 def test_action_record_refuses_another_level_and_a_diverged_replay(tmp_path):
     import json
 

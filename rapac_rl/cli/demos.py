@@ -25,7 +25,8 @@ from rapac_rl.arguments import ArgumentParser, non_negative_float, non_negative_
 PROG = "python -m rapac_rl.demos"
 
 RECORDERS = {
-    "kinetix": ("rapac_rl.cli.kinetix_demos", "record_kinetix", ("chunk", "samples", "horizon", "action_noise")),
+    "kinetix": ("rapac_rl.cli.kinetix_demos", "record_kinetix", ("chunk", "samples", "horizon", "iterations", "replan_every",
+                                                          "action_noise")),
     "robomimic": ("rapac_rl.cli.robomimic_demos", "record_robomimic", ("keep_failures", "max_attempts")),
 }
 """Per task family: the module and function that record its demonstrations, and the options only it reads."""
@@ -58,6 +59,11 @@ def build_parser(prog: str = PROG) -> argparse.ArgumentParser:
     kinetix.add_argument("--chunk", type=positive_int, help="episodes per stored chunk (default: 10)")
     kinetix.add_argument("--samples", type=int, help="override the planner's sample count")
     kinetix.add_argument("--horizon", type=int, help="override the planning horizon")
+    kinetix.add_argument("--iterations", type=positive_int, help="override the planner's iterations per plan")
+    kinetix.add_argument("--replan-every", type=positive_int, metavar="K",
+                         help="plan every K steps and run each plan's first K actions open loop, as a chunk "
+                         "policy executing K actions per chunk does (default: 1, re-plan every step); "
+                         "--iterations 8 with K = 4 is the planning budget of K = 1")
     kinetix.add_argument("--action-noise", type=non_negative_float,
                          help=f"std of the noise added to every executed action (default: "
                          f"{PROFILES['kinetix'].action_noise}, the evaluation's, or the record's); larger, the expert "

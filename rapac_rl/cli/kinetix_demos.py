@@ -20,6 +20,11 @@ Episodes the record lacks (``--episodes`` above its count) are recorded by the e
 executed actions carry the Kinetix profile's action noise (:data:`rapac_rl.profiles.KINETIX`),
 or ``--action-noise``'s: a larger noise records the expert's planned actions from the states
 the noise pushes it to (DART-style demonstrations), at the same planning cost.
+
+``--replan-every K`` records an expert that plans every K steps and runs each plan's first
+K actions open loop (delay 0), so that every K-step stretch of a demonstration is one
+coherent plan, as a chunk policy's is; K is kept in the metadata's expert entry. A replay
+serves the executed actions one by one whatever K was.
 """
 
 from __future__ import annotations
@@ -34,11 +39,13 @@ DEFAULT_CHUNK = 10
 
 
 def record_episodes(level: str, overrides: dict, seed: int, episodes: list[int], progress=None,
-                    replay: dict | None = None, action_noise: float = KINETIX.action_noise) -> dict[int, dict]:
+                    replay: dict | None = None, action_noise: float = KINETIX.action_noise,
+                    replan_every: int = 1) -> dict[int, dict]:
     """Runs the expert on ``episodes`` (ids) of ``level``; returns id -> per-step records.
 
     Episodes in ``replay`` (id -> planned actions [steps, 6]) are replayed, not planned.
-    ``action_noise`` is the std of the noise on every executed action.
+    ``action_noise`` is the std of the noise on every executed action; the expert plans every
+    ``replan_every`` steps and runs each plan's first ``replan_every`` actions.
     """
     import torch
 
@@ -54,11 +61,11 @@ def record_episodes(level: str, overrides: dict, seed: int, episodes: list[int],
     out = {}
     for episode in episodes:
         if episode in replay:
-            planner = RecordedActions(replay[episode])
+            planner, interval = RecordedActions(replay[episode]), 1
         else:
             expert = expert or MPPIExpert(env, expert_config(level, **overrides))
-            planner = expert
-        out[episode] = run_episode(env, planner, episode_seed(seed, episode), record=True).records
+            planner, interval = expert, replan_every
+        out[episode] = run_episode(env, planner, episode_seed(seed, episode), interval=interval, record=True).records
         if progress is not None:
             progress(out[episode])
     return out
@@ -88,8 +95,10 @@ def record_kinetix(args: argparse.Namespace) -> None:
     level = args.task.partition("/")[2]
     if level not in LEVELS:
         raise fail(f"unknown level {level!r}; expected one of {LEVELS}")
-    overrides = {k: getattr(args, k) for k in ("samples", "horizon") if getattr(args, k)}
+    overrides = {k: getattr(args, k) for k in ("samples", "horizon", "iterations") if getattr(args, k)}
     expert = {"name": "mppi", "config": expert_config(level, **overrides).to_dict()}
+    if (args.replan_every or 1) > 1:  # left out at 1, so that older records' experts still compare equal
+        expert["replan_every"] = args.replan_every
     replay, recorded = {}, None
     if args.from_record:
         replay, recorded = load_record(args.from_record)
@@ -119,6 +128,7 @@ def record_kinetix(args: argparse.Namespace) -> None:
         raise fail(f"episodes {[e for e in todo if e not in replay][:5]}... are not in "
                    f"{args.from_record}, and its expert differs from this version's")
     chunk = args.chunk or DEFAULT_CHUNK
+    replan_every = meta["expert"].get("replan_every", 1)
     chunks = [todo[i:i + chunk] for i in range(0, len(todo), chunk)]
     bar = progress_bar(episodes, level, initial=len(done))
 
@@ -132,11 +142,12 @@ def record_kinetix(args: argparse.Namespace) -> None:
     if args.workers <= 1:
         for part in chunks:
             finish(record_episodes(level, overrides, meta["seed"], part, progress=lambda _: bar.update(1),
-                                   replay=replay, action_noise=meta["action_noise"]))
+                                   replay=replay, action_noise=meta["action_noise"], replan_every=replan_every))
     else:
         with ProcessPoolExecutor(args.workers) as pool:
             jobs = [pool.submit(record_episodes, level, overrides, meta["seed"], c, None,
-                                {e: replay[e] for e in c if e in replay}, meta["action_noise"]) for c in chunks]
+                                {e: replay[e] for e in c if e in replay}, meta["action_noise"], replan_every)
+                    for c in chunks]
             for job in jobs:  # in order, so chunks are listed by episode id
                 records = job.result()
                 bar.update(len(records))

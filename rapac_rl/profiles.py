@@ -127,9 +127,9 @@ ROBOMIMIC = TaskProfile(
     # Diffusion Policy's 1e-4 / 256 / 500 is far from done in a CPU's budget (docs/results/robomimic.md)
     base=Recipe(steps=10_000, batch_size=128, lr=5e-4, weight_decay=1e-3, warmup_steps=250, lr_schedule="cosine",
                 ema=True),
-    # 1,500 steps at 1e-4 left RAPAC-DP 0.22 below Naive delay-free on Can; 4,000 at 5e-4 is level
-    # (docs/results/robomimic.md, "The pathway's recipe")
-    pathway=Recipe(steps=4000, batch_size=256, lr=5e-4, weight_decay=1e-3, warmup_steps=500, lr_schedule="cosine",
+    # 1,500 steps at 1e-4 left RAPAC-DP 0.22 below Naive delay-free on Can; 4,000 at 5e-4 is level, and
+    # batch 128 matches batch 256 at every delay for half the cost (docs/results/robomimic.md, "The pathway's recipe")
+    pathway=Recipe(steps=4000, batch_size=128, lr=5e-4, weight_decay=1e-3, warmup_steps=500, lr_schedule="cosine",
                    ema=True),
     ablation=_LEARNED_ABLATION,
     # robosuite's quaternions have w >= 0, so the nut's (w near 0) flips sign between steps: Square's base

@@ -50,6 +50,23 @@ def test_episodes_are_reproducible_from_their_seed():
     np.testing.assert_array_equal(first.records["action"], again.records["action"])
 
 
+def test_a_warm_start_handed_to_another_planner_gives_the_same_plan():
+    env, expert = small_expert("hard_lunar_lander", samples=8, horizon=8)
+    env.reset()
+    expert.act(0)
+    warm, rng_state = expert.warm_start(0), expert.rng.bit_generator.state
+    own = expert.plan(0, shift=0)
+    probe = MPPIExpert(env, expert.config)
+    probe.rng.bit_generator.state = rng_state
+    probe.set_warm_start(0, warm)
+    np.testing.assert_array_equal(probe.plan(0, shift=0), own)
+    probe.reset()  # a cold start plans something else from the same state and samples
+    probe.rng.bit_generator.state = rng_state
+    assert not np.array_equal(probe.plan(0, shift=0), own)
+    with pytest.raises(ValueError, match="a warm start of shape"):
+        probe.set_warm_start(0, warm[:3])
+
+
 def test_committed_actions_lead_the_chunk():
     env, expert = small_expert("hard_lunar_lander", samples=8, horizon=8)
     env.reset()

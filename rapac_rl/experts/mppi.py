@@ -72,6 +72,17 @@ class MPPIExpert:
         self._nominal[index] = np.asarray(self.config.planner.initial_action)[self.entries]
         self._started[index] = False
 
+    def warm_start(self, env_index: int = 0) -> np.ndarray:
+        """A copy of copy ``env_index``'s nominal plan [horizon, planned entries]: the next plan's warm start."""
+        return self._nominal[env_index].copy()
+
+    def set_warm_start(self, env_index: int, nominal: np.ndarray) -> None:
+        """Makes ``nominal`` (as :meth:`warm_start` returns it) copy ``env_index``'s warm start."""
+        if nominal.shape != self._nominal.shape[1:]:
+            raise ValueError(f"a warm start of shape {self._nominal.shape[1:]} is needed, got {nominal.shape}")
+        self._nominal[env_index] = nominal
+        self._started[env_index] = True
+
     def act(self, env_index: int = 0) -> np.ndarray:
         """Plans from copy ``env_index``'s current state and returns its next action [6]."""
         shift = 1 if self._started[env_index] else 0

@@ -108,6 +108,17 @@ def test_mismatched_resume_and_demos_are_refused(tmp_path):
     assert refused.value.code == 2
 
 
+def test_the_medium_mixer_trains_and_a_size_its_policy_lacks_is_refused(tmp_path, capsys):
+    demos = write_synthetic_demos(tmp_path / "demos", episodes=4)
+    assert main(["base", *common(demos, tmp_path / "medium", 2, "--size", "medium")]) == 0
+    assert "flow mixer 'medium', " in capsys.readouterr().out
+    assert read_checkpoint(tmp_path / "medium" / "final.pt")["spec"]["net"]["channels"] == 128
+    with pytest.raises(SystemExit) as refused:
+        main(["base", *common(demos, tmp_path / "dit", 2, "--size", "medium", "--policy", "dit")])
+    assert refused.value.code == 2
+    assert "--size medium does not exist for --policy dit; known: cpu, paper" in capsys.readouterr().err
+
+
 def test_learning_rate_warms_up_then_follows_its_schedule():
     from rapac_rl.cli.train import learning_rate
 

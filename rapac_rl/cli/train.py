@@ -132,9 +132,10 @@ def build_parser() -> argparse.ArgumentParser:
                         help="rapac: the Table I variant (rapac --variant lora is rapac-lora; default: full)")
     parser.add_argument("--policy", choices=("flow", "dit"),
                         help="base: flow MLP-Mixer or diffusion transformer (default: the task family's)")
-    parser.add_argument("--size", default="cpu", choices=("cpu", "paper"),
+    parser.add_argument("--size", default="cpu", choices=("cpu", "medium", "paper"),
                         help="base: model size; 'paper' is RTC's 4 x 256 mixer (about 3M parameters) or Diffusion "
-                        "Policy's 8 x 256 transformer with 100 DDPM steps (cpu: 4 x 128, 10 DDIM steps)")
+                        "Policy's 8 x 256 transformer with 100 DDPM steps (cpu: 4 x 128, 10 DDIM steps); "
+                        "'medium' (flow mixers only) is the 4-block mixer at 128 channels (about 0.76M)")
     parser.add_argument("--quaternion-features", action=argparse.BooleanOptionalAction,
                         help="base (diffusion transformer on RoboMimic): normalize the observation's quaternions "
                         "as rotation-matrix columns, the same for q and -q (default: the task family's)")
@@ -207,6 +208,13 @@ def resolve_config(args: argparse.Namespace) -> TrainConfig:
                 "quaternion_features": family.quaternion_features if "quaternion_features" in training.options else None}
     given = {f.name: getattr(args, f.name) for f in fields(TrainConfig) if f.name not in ("method", "variant")}
     resolved = {k: defaults[k] if v is None and k in defaults else v for k, v in given.items()}
+    if not training.needs_base:
+        from rapac_rl.policies import DIT_SIZES, MIXER_SIZES
+
+        sizes = DIT_SIZES if resolved["policy"] == "dit" else MIXER_SIZES
+        if resolved["size"] not in sizes:
+            raise ValueError(f"--size {resolved['size']} does not exist for --policy {resolved['policy']}; "
+                             f"known: {', '.join(sorted(sizes))}")
     return TrainConfig(method=name, variant=training.fixed.get("variant"), **resolved)
 
 

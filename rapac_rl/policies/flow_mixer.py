@@ -9,9 +9,11 @@ import torch
 from torch import nn
 
 #: Named sizes: "cpu" trains in minutes on a laptop core; "paper" is RTC's Kinetix
-#: reference (4 blocks, 256 channels, about 3M parameters).
+#: reference (4 blocks, 256 channels, about 3M parameters); "medium" is the paper's depth at
+#: half its width (about 0.76M parameters), a quarter of its cost and checkpoint size.
 MIXER_SIZES: dict[str, dict[str, int]] = {
     "cpu": {"channels": 64, "blocks": 2, "token_hidden": 16, "channel_hidden": 128},
+    "medium": {"channels": 128, "blocks": 4, "token_hidden": 32, "channel_hidden": 256},
     "paper": {"channels": 256, "blocks": 4, "token_hidden": 64, "channel_hidden": 512},
 }
 

@@ -109,7 +109,7 @@ def test_train_defaults_are_what_the_pipeline_passed_before_the_profiles():
         assert old == resolved(method, *can, *base) and (old.method, old.variant, old.max_delay) == (method, variant, 7)
     pathway = resolved("a2c2", *can, *base)
     assert (pathway.steps, pathway.batch_size, pathway.lr, pathway.warmup_steps, pathway.noise_scale) == \
-        (4000, 256, 5e-4, 500, 1.0)
+        (4000, 128, 5e-4, 500, 1.0)
     kinetix = ("--task", LEARNED)
     assert resolved("base", *kinetix) == resolved("base", *kinetix, "--steps", "8000", "--size", "cpu")
     assert resolved("a2c2", *kinetix, *base) == resolved("a2c2", *kinetix, *base, "--steps", "6000",

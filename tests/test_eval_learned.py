@@ -137,6 +137,27 @@ def test_exported_checkpoints_drop_training_state_and_still_evaluate(checkpoints
         export(["--task", TASK, "--seeds", "5", "--source", str(checkpoints), "--dest", str(tmp_path / "x")])
 
 
+def test_a_half_precision_export_is_smaller_loads_into_float32_and_samples_nearly_the_same(checkpoints, tmp_path):
+    import torch
+
+    from rapac_rl.export import export_checkpoint
+    from rapac_rl.policies.checkpoint import load_policy, read_checkpoint
+
+    source = checkpoints / TASK.replace("/", "_") / "seed0" / "base" / "final.pt"
+    full = export_checkpoint(source, tmp_path / "full.pt")
+    half = export_checkpoint(source, tmp_path / "half.pt", half=True)
+    assert half.stat().st_size < 0.75 * full.stat().st_size
+    data = read_checkpoint(half)  # its hash is that of the float16 weights
+    assert data["hash"] != read_checkpoint(full)["hash"]
+    assert {t.dtype for t in data["state"].values() if t.numel() >= 1024} == {torch.float16}
+    policies = [load_policy(p) for p in (full, half)]
+    assert all(p.dtype == torch.float32 for p in policies[1].parameters())
+    config = policies[0].config
+    obs, noise = torch.randn(4, config.obs_dim), torch.randn(4, config.horizon, config.action_dim)
+    chunks = [p.sample(obs, noise) for p in policies]
+    assert 0 < (chunks[0] - chunks[1]).abs().max() < 0.05 * chunks[0].abs().max()
+
+
 def test_rapac_bypass_is_the_base_delay_free_and_the_pathway_with_pending(checkpoints):
     from rapac_rl.cli.eval import delayed_env
     from rapac_rl.methods import MethodContext, methods_for

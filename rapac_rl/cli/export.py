@@ -8,6 +8,11 @@ the optimizer and RNG state (a third of the size of a final checkpoint, and not 
 evaluate). Weights, specs, the training's resolved configuration and the adapters' base
 references are kept, so ``python -m rapac_rl.eval --checkpoints DEST`` loads them and
 adapters still refuse any other base.
+
+``--half`` stores the weight matrices in float16 (half the bytes; they load back into
+float32 modules), and the small tensors (biases, normalizer statistics) as they are. A base
+exported so is another base, with its own content hash: its cells are its own, and a
+pathway to run on it must be trained on it.
 """
 
 from __future__ import annotations
@@ -19,14 +24,29 @@ from pathlib import Path
 from rapac_rl.arguments import ArgumentParser, fail, int_list, one_line_errors
 
 
-def export_checkpoint(source: str | Path, dest: str | Path) -> Path:
-    """Writes ``source`` with only the arguments of its ``train`` entry to ``dest`` (atomically); returns ``dest``."""
-    from rapac_rl.policies.checkpoint import read_checkpoint, write_checkpoint_data
+HALF_MIN_ELEMENTS = 1024
+"""``--half`` stores float32 tensors of at least this many elements in float16: the weight
+matrices, where the bytes are; smaller ones keep their precision."""
+
+
+def export_checkpoint(source: str | Path, dest: str | Path, half: bool = False) -> Path:
+    """Writes ``source`` with only the arguments of its ``train`` entry to ``dest`` (atomically); returns ``dest``.
+
+    ``half``: the weight matrices in float16 (a base's content hash is then that of its new weights).
+    """
+    import torch
+
+    from rapac_rl.policies.checkpoint import content_hash, read_checkpoint, write_checkpoint_data
 
     data = read_checkpoint(source)
     train = data.pop("train", {})
     if "args" in train:
         data["train"] = {"args": train["args"]}
+    if half:
+        data["state"] = {name: t.half() if t.dtype == torch.float32 and t.numel() >= HALF_MIN_ELEMENTS else t
+                         for name, t in data["state"].items()}
+        if data["kind"] == "base":
+            data["hash"] = content_hash(data["spec"], data["state"])
     return write_checkpoint_data(data, dest)
 
 
@@ -39,6 +59,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seeds", type=int_list, default=[0], help="training seeds, e.g. 0,1,2 or 0-2 (default: 0)")
     parser.add_argument("--source", type=Path, default=Path("checkpoints"), help="default: %(default)s")
     parser.add_argument("--dest", type=Path, default=Path("pretrained"), help="default: %(default)s")
+    parser.add_argument("--half", action="store_true", help="store the weight matrices in float16 (half the size)")
     args = parser.parse_args(argv)
     copied = 0
     for seed in args.seeds:
@@ -47,7 +68,7 @@ def main(argv: list[str] | None = None) -> int:
             source = args.source / folder / trained / "final.pt"
             if source.exists():
                 with one_line_errors():
-                    dest = export_checkpoint(source, args.dest / folder / trained / "final.pt")
+                    dest = export_checkpoint(source, args.dest / folder / trained / "final.pt", half=args.half)
                 print(f"{source} -> {dest} ({dest.stat().st_size / 1e6:.2f} MB)")
                 copied += 1
     if not copied:

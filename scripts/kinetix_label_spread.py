@@ -3,7 +3,7 @@
     python scripts/kinetix_label_spread.py --level mjc_walker --episodes 3 --every 10 \
         --out results/kinetix_label_spread/mjc_walker.json
     python scripts/kinetix_label_spread.py --level mjc_walker --episodes 3 --every 10 \
-        --samples 256 --iterations 8 --out results/kinetix_label_spread/mjc_walker_s256_i8.json
+        --samples 256 --iterations 4 --out results/kinetix_label_spread/mjc_walker_s256_i4.json
 
 Runs the level's delay-free expert (the demonstrations' config, seeds and timeline,
 :func:`rapac_rl.experts.run_episode`) for ``--episodes`` episodes, and every ``--every``
@@ -30,7 +30,7 @@ from rapac_rl.atomic_files import write_json_atomic
 
 class KeepingStates:
     """The expert as :func:`~rapac_rl.experts.run_episode`'s planner, keeping every ``every``-th
-    request's physical state and warm start."""
+    request's physical state, warm start and the shift the expert plans it with."""
 
     def __init__(self, expert, every: int) -> None:
         self.expert, self.every, self.kept, self.calls = expert, every, [], 0
@@ -52,10 +52,8 @@ class KeepingStates:
 
     def plan(self, env_index: int = 0, shift: int = 0, committed=None):
         if self.calls % self.every == 0:
-            warm = self.expert.warm_start(env_index)
-            if shift:
-                warm = np.concatenate([warm[shift:], np.repeat(warm[-1:], shift, axis=0)])
-            self.kept.append((self.expert.env.get_physics_state([env_index])[0], warm))
+            self.kept.append((self.expert.env.get_physics_state([env_index])[0], self.expert.warm_start(env_index),
+                              shift))
         self.calls += 1
         return self.expert.plan(env_index, shift=shift, committed=committed)
 
@@ -98,7 +96,7 @@ def main() -> None:
     probe = MPPIExpert(env, expert_config(args.level, **overrides))
     first = {"warm": [], "cold": []}
     bar = progress_bar(len(keeper.kept), f"{args.level} re-plans")
-    for i, (state, warm) in enumerate(keeper.kept):
+    for i, (state, warm, shift) in enumerate(keeper.kept):
         for start in first:
             row = []
             for r in range(args.replans):
@@ -106,7 +104,7 @@ def main() -> None:
                 probe.reset()
                 if start == "warm":
                     probe.set_warm_start(0, warm)
-                row.append(probe.plan(0, state=state)[0][probe.entries])
+                row.append(probe.plan(0, shift=shift if start == "warm" else 0, state=state)[0][probe.entries])
             first[start].append(row)
         bar.update(1)
     bar.close()

@@ -11,6 +11,8 @@ Examples:
     (16, 8, 7, 7, 'dit')
     >>> profile("kinetix/catapult").base.lr, profile("robomimic/transport").sweep.base_bar_for("robomimic/transport")
     (0.0003, 0.6)
+    >>> KINETIX.base_size_for("kinetix/mjc_walker"), KINETIX.base_size_for("kinetix/catapult")
+    ('paper', 'cpu')
 """
 
 from __future__ import annotations
@@ -96,12 +98,18 @@ class TaskProfile:
     """How the pathways on a frozen base (RAPAC's, A2C2's head) are trained."""
     ablation: tuple[tuple[str, str], ...]
     """The cumulative rows of the paper's Table I: (row label, method)."""
+    base_size: tuple[tuple[str, str], ...] = ()
+    """Per task, the base's model size (``--size``) where it is not ``"cpu"``."""
     quaternion_features: bool = False
     """The base encodes the observation's quaternions sign-free (:func:`~rapac_rl.policies.normalizer.rotation_6d`)."""
     demos: DemoSource | None = None
     """None: the family has no demonstrations command."""
     sweep: Sweep | None = None
     """None: ``scripts/pipeline.sh`` does not run the family."""
+
+    def base_size_for(self, task: str) -> str:
+        """The model size of ``task``'s base."""
+        return dict(self.base_size).get(task, "cpu")
 
 
 _FLOW_BASE = Recipe(steps=8000, batch_size=256, lr=3e-4, weight_decay=1e-4, warmup_steps=0, lr_schedule="constant",
@@ -118,6 +126,9 @@ KINETIX = TaskProfile(
     pathway=Recipe(steps=6000, batch_size=256, lr=3e-4, weight_decay=1e-4, warmup_steps=0, lr_schedule="constant",
                    ema=False),
     ablation=_LEARNED_ABLATION,
+    # the cpu size keeps a fifth of the expert's success at noise scale 1, the paper's 0.59 (docs/results/kinetix.md,
+    # "On the corrected port")
+    base_size=(("kinetix/mjc_walker", "paper"),),
     demos=DemoSource(root="data/demos", suffix="", episodes=500, expert_workers=1, replay_workers=1),
     sweep=Sweep(episodes=100, num_envs=25, workers=1, export_to=""),
 )
@@ -159,7 +170,8 @@ def profile(task: str) -> TaskProfile:
 
 def profile_field(task: str, name: str) -> object:
     """A field of ``task``'s profile by its dotted name (``"base.lr"``, ``"sweep.episodes"``);
-    ``"sweep.base_bar"`` is the task's own bar (None where it has none)."""
+    the per-task fields are the task's own value: ``"sweep.base_bar"`` its bar (None where it has
+    none), ``"base_size"`` its base's size."""
     value: object = profile(task)
     parts = name.split(".")
     for depth, part in enumerate(parts):
@@ -168,7 +180,9 @@ def profile_field(task: str, name: str) -> object:
         if part not in {f.name for f in fields(value)}:
             raise ValueError(f"no profile field {name!r}; fields: {', '.join(field_names())}")
         value = getattr(value, part)
-    return profile(task).sweep.base_bar_for(task) if name == "sweep.base_bar" else value
+    if name == "sweep.base_bar":
+        return profile(task).sweep.base_bar_for(task)
+    return profile(task).base_size_for(task) if name == "base_size" else value
 
 
 def field_names(value: object = KINETIX, prefix: str = "") -> list[str]:

@@ -24,7 +24,7 @@ rapac_rl.cli.profile TASK lists them); the methods trained and evaluated are the
   BASE_ARGS [none]    more base training flags (the base's recipe is the profile's base.*:
                       docs/results/robomimic.md for RoboMimic's)
   STEPS [pathway.steps]  optimizer steps of every method trained on the base
-  RESULTS [results/<family>]  SIZE [cpu]  base size: cpu or paper
+  RESULTS [results/<family>]  SIZE [base_size]  base size: cpu, medium or paper
   EVAL_EPISODES [sweep.episodes]  NUM_ENVS [sweep.num_envs]  env copies per evaluation worker
   EVAL_WORKERS [sweep.workers]  collector processes per evaluation
   PRETRAINED [sweep.export_to]  where finished trainings are exported without their
@@ -47,7 +47,7 @@ seeds=("${@:-0}")
 family=${task%%/*} name=${task#*/}
 profile=$(python -m rapac_rl.cli.profile --shell "$task" delays demos.root demos.suffix demos.episodes \
     demos.expert_workers demos.replay_workers sweep.episodes sweep.num_envs sweep.workers sweep.export_to \
-    sweep.base_bar methods ablation_methods trained)
+    sweep.base_bar base_size methods ablation_methods trained)
 eval "$profile"  # profile_<field>=<value> lines
 read -ra methods <<< "$profile_methods"
 compared=$(IFS=,; echo "${methods[*]}")
@@ -122,7 +122,7 @@ train() { local seed=$1 trained=$2; shift 2
 }
 base_of() { echo "$evaluated/$(seed_dir "$1")/base/final.pt"; }
 # shellcheck disable=SC2086  # base_args is a list of flags
-train_base() { train "$1" base base --size "${SIZE:-cpu}" ${BASE_STEPS:+--steps "$BASE_STEPS"} $base_args; }
+train_base() { train "$1" base base --size "${SIZE:-$profile_base_size}" ${BASE_STEPS:+--steps "$BASE_STEPS"} $base_args; }
 train_pathway() {  # SEED:METHOD, a method that trains its own checkpoint on the base
     local seed=${1%%:*} method=${1#*:}
     train "$seed" "$method" "$method" --base "$(base_of "$seed")" ${STEPS:+--steps "$STEPS"}

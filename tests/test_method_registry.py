@@ -204,6 +204,20 @@ def test_pipeline_keeps_its_environment_overrides(tmp_path):
     assert not any("--ablation" in c for c in evaluated) and any(c[0] == "-" and c[3] == "0.5" for c in commands)
 
 
+def test_a_task_profile_base_size_reaches_train_and_the_pipeline(tmp_path):
+    walker = ("--task", "kinetix/mjc_walker")
+    assert resolved("base", *walker).size == "paper" and resolved("base", *walker, "--size", "cpu").size == "cpu"
+    assert resolved("base", "--task", LEARNED).size == "cpu"
+
+    def base_size(folder: str, **env: str) -> str:
+        (tmp_path / folder).mkdir()
+        base = next(c for c in pipeline_commands(tmp_path / folder, "kinetix/mjc_walker", **env)
+                    if c[:3] == ["-m", "rapac_rl.train", "base"])
+        return base[base.index("--size") + 1]
+
+    assert (base_size("profile"), base_size("override", SIZE="medium")) == ("paper", "medium")
+
+
 @pytest.fixture
 def toy_methods():
     """Registers, for one test, a copy of A2C2 under another name and checkpoint kind, and an RTC variant."""

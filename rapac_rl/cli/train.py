@@ -132,10 +132,11 @@ def build_parser() -> argparse.ArgumentParser:
                         help="rapac: the Table I variant (rapac --variant lora is rapac-lora; default: full)")
     parser.add_argument("--policy", choices=("flow", "dit"),
                         help="base: flow MLP-Mixer or diffusion transformer (default: the task family's)")
-    parser.add_argument("--size", default="cpu", choices=("cpu", "medium", "paper"),
+    parser.add_argument("--size", choices=("cpu", "medium", "paper"),
                         help="base: model size; 'paper' is RTC's 4 x 256 mixer (about 3M parameters) or Diffusion "
                         "Policy's 8 x 256 transformer with 100 DDPM steps (cpu: 4 x 128, 10 DDIM steps); "
-                        "'medium' (flow mixers only) is the 4-block mixer at 128 channels (about 0.76M)")
+                        "'medium' (flow mixers only) is the 4-block mixer at 128 channels (about 0.76M); default: the task's "
+                        "(python -m rapac_rl.cli.profile TASK base_size)")
     parser.add_argument("--quaternion-features", action=argparse.BooleanOptionalAction,
                         help="base (diffusion transformer on RoboMimic): normalize the observation's quaternions "
                         "as rotation-matrix columns, the same for q and -q (default: the task family's)")
@@ -202,7 +203,8 @@ def resolve_config(args: argparse.Namespace) -> TrainConfig:
         raise ValueError(f"{name} training needs --base (a base checkpoint)")
     family = profile(args.task)
     recipe = family.pathway if training.needs_base else family.base
-    defaults = {"policy": family.base_policy, "horizon": family.horizon, "max_delay": family.max_delay,
+    defaults = {"policy": family.base_policy, "size": family.base_size_for(args.task), "horizon": family.horizon,
+                "max_delay": family.max_delay,
                 **{f.name: getattr(recipe, f.name) for f in fields(recipe)},
                 "noise_scale": family.noise_scale if "noise_scale" in training.options else None,
                 "quaternion_features": family.quaternion_features if "quaternion_features" in training.options else None}

@@ -30,6 +30,8 @@ rapac_rl.cli.profile TASK lists them); the methods trained and evaluated are the
   PRETRAINED [sweep.export_to]  where finished trainings are exported without their
                       training state (python -m rapac_rl.export) and evaluated from; a
                       training whose export is there is not run again (empty: none)
+  HALF [0]            1: export the weight matrices in float16 (python -m rapac_rl.export --half,
+                      half the bytes); the pathways then train on the float16 base
   BASE_BAR [sweep.base_bar]  before any pathway is trained, the base's delay-free Naive cell
                       is evaluated (and kept as the sweep's cell); the pipeline stops if a
                       seed's success is below BASE_BAR (empty: no check)
@@ -115,8 +117,8 @@ train() { local seed=$1 trained=$2; shift 2
     python -m rapac_rl.train "$@" --task "$task" --demos "$demos" --seed "$seed" --out "$out" --no-progress
     if [[ -n $pretrained ]]; then
         local dest=$pretrained/$(seed_dir "$seed")/$trained/final.pt
-        python -c "import sys; from rapac_rl.export import export_checkpoint; export_checkpoint(*sys.argv[1:])" \
-            "$out/final.pt" "$dest"
+        python -c "import sys; from rapac_rl.export import export_checkpoint; export_checkpoint(*sys.argv[1:3], half=sys.argv[3] == '1')" \
+            "$out/final.pt" "$dest" "${HALF:-0}"
         commit "$dest" "$task seed $seed: $trained checkpoint (scripts/pipeline.sh)"
     fi
 }

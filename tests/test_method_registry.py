@@ -175,7 +175,8 @@ def test_pipeline_runs_the_registry_methods_with_the_profile_defaults(tmp_path):
         assert resolved(method, *rest) == resolved(old, *rest, *before[method]), method
     assert "--base" in trained[1] and "pretrained/robomimic_can/seed0/base/final.pt" in trained[1]
     exported = [c for c in commands if c[0] == "-c"]
-    assert [Path(c[-1]).parent.name for c in exported] == ["base", "a2c2", "rapac", "rapac-lora", "rapac-target"]
+    assert [Path(c[-2]).parent.name for c in exported] == ["base", "a2c2", "rapac", "rapac-lora", "rapac-target"]
+    assert {c[-1] for c in exported} == {"0"}  # HALF: float32 unless asked
     evaluated = [c for c in commands if c[:2] == ["-m", "rapac_rl.eval"]]
     assert all(c[c.index("--episodes") + 1] == "50" and c[c.index("--num-envs") + 1] == "5"
                and c[c.index("--workers") + 1] == "2" and c[c.index("--checkpoints") + 1] == "pretrained"

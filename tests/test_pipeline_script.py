@@ -1,4 +1,4 @@
-"""scripts/pipeline.sh end to end at toy scale: replayed demos, two lanes, every cell evaluated."""
+"""scripts/pipeline.sh end to end at toy scale: replayed demos, two lanes, float16 exports, every cell evaluated."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ import subprocess
 from pathlib import Path
 
 import pytest
+import torch
 
 import rapac_rl.demos as demos
 
@@ -22,15 +23,21 @@ def test_pipeline_in_two_lanes_replays_the_record_and_fills_every_cell(tmp_path)
     env = {**os.environ, "PYTHONPATH": str(ROOT), "RECORDS": str(tmp_path / "records"),
            "DEMOS": str(tmp_path / "demos"), "CKPTS": str(tmp_path / "ckpts"),
            "RESULTS": str(tmp_path / "results"), "BASE_STEPS": "2", "STEPS": "2",
-           "EVAL_EPISODES": "2", "NUM_ENVS": "2", "JOBS": "2"}
+           "EVAL_EPISODES": "2", "NUM_ENVS": "2", "JOBS": "2", "PRETRAINED": str(tmp_path / "pretrained"),
+           "HALF": "1"}
     done = subprocess.run([str(ROOT / "scripts" / "pipeline.sh"), "kinetix/cartpole_thrust", "0"],
                           cwd=tmp_path, env=env, capture_output=True, text=True, timeout=900)
     assert done.returncode == 0, done.stderr[-3000:]
     meta = json.loads((tmp_path / "demos" / "cartpole_thrust" / "metadata.json").read_text())
     assert meta["episodes"] == 2  # the record's count, not the default 500
     seed_dir = tmp_path / "ckpts" / "kinetix_cartpole_thrust" / "seed0"
+    exported = tmp_path / "pretrained" / "kinetix_cartpole_thrust" / "seed0"
     for trained in ("base", "rapac", "a2c2", "rapac-lora", "rapac-target"):
         assert (seed_dir / trained / "final.pt").is_file(), trained
+        weights = torch.load(exported / trained / "final.pt", weights_only=True)["state"]
+        assert {t.dtype for t in weights.values() if t.numel() >= 1024} == {torch.float16}, trained
+    base_hash = torch.load(exported / "base" / "final.pt", weights_only=True)["hash"]
+    assert torch.load(exported / "rapac" / "final.pt", weights_only=True)["base"]["hash"] == base_hash
     records = json.loads((tmp_path / "results" / "results.json").read_text())
     cells = {(r["method"], r["delay"]) for r in records}
     methods = ("naive", "rtc", "a2c2", "rapac", "rapac-lora", "rapac-target")

@@ -180,9 +180,8 @@ def profile_field(task: str, name: str) -> object:
         if part not in {f.name for f in fields(value)}:
             raise ValueError(f"no profile field {name!r}; fields: {', '.join(field_names())}")
         value = getattr(value, part)
-    if name == "sweep.base_bar":
-        return profile(task).sweep.base_bar_for(task)
-    return profile(task).base_size_for(task) if name == "base_size" else value
+    per_task = {"sweep.base_bar": lambda p: p.sweep.base_bar_for(task), "base_size": lambda p: p.base_size_for(task)}
+    return per_task[name](profile(task)) if name in per_task else value
 
 
 def field_names(value: object = KINETIX, prefix: str = "") -> list[str]:

@@ -120,8 +120,8 @@ _LEARNED_ABLATION = (("Naive", "naive"), ("+ LoRA", "rapac-lora"), ("+ response-
 KINETIX = TaskProfile(
     family="kinetix", horizon=8, execute=4, max_delay=4, delays=(0, 1, 2, 3, 4),
     action_noise=0.1,  # RTC's
-    noise_scale=0.0,  # the MPPI demonstrations vary from plan to plan: the base fails levels at scale 1
-    # that it solves at 0 (docs/results/kinetix.md, "Sampling noise")
+    noise_scale=1.0,  # the paper's and RTC's N(0, I); scale 0 is a measured variant (docs/results/kinetix.md,
+    # "Sampling noise")
     base_policy="flow", base=_FLOW_BASE,
     pathway=Recipe(steps=6000, batch_size=256, lr=3e-4, weight_decay=1e-4, warmup_steps=0, lr_schedule="constant",
                    ema=False),

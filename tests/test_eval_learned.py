@@ -72,7 +72,7 @@ def test_every_learned_method_runs_through_the_executor(checkpoints, tmp_path, c
     assert by_method["rtc"]["checkpoint"] == by_method["naive"]["checkpoint"]
     assert by_method["a2c2"]["checkpoint"].endswith("seed0/a2c2/final.pt")
     assert by_method["rapac"]["checkpoint"].endswith("seed0/rapac/final.pt")
-    assert all(r["action_noise"] == 0.1 and r["noise_scale"] == 0.0 and r["episodes"] == 2 for r in records)
+    assert all(r["action_noise"] == 0.1 and r["noise_scale"] == 1.0 and r["episodes"] == 2 for r in records)
 
 
 def test_noise_scale_is_a_cell_of_its_own_and_a2c2_warns_off_its_training_scale(checkpoints, tmp_path, capsys):
@@ -80,8 +80,8 @@ def test_noise_scale_is_a_cell_of_its_own_and_a2c2_warns_off_its_training_scale(
             "--num-envs", "2", "--checkpoints", str(checkpoints), "--out", str(tmp_path)]
     assert evaluate(args) == 0
     assert "warning" not in capsys.readouterr().err
-    assert evaluate([*args, "--noise-scale", "1"]) == 0
-    assert "learned to correct base chunks sampled at noise scale 0.0, now evaluated at 1.0" in capsys.readouterr().err
+    assert evaluate([*args, "--noise-scale", "0"]) == 0
+    assert "learned to correct base chunks sampled at noise scale 1.0, now evaluated at 0.0" in capsys.readouterr().err
     records = json.loads((tmp_path / "results.json").read_text())
     assert sorted((r["method"], r["noise_scale"]) for r in records) == [
         ("a2c2", 0.0), ("a2c2", 1.0), ("naive", 0.0), ("naive", 1.0)]

@@ -71,7 +71,7 @@ def test_eval_defaults_are_the_profiles_and_keep_the_committed_cells_identity():
     from rapac_rl.cli.eval import build_parser, make_cell, resolve_chunking
     from rapac_rl.results import identity_field
 
-    expected = {"kinetix/cartpole_thrust": (8, 4, 0.1, 0.0, [0, 1, 2, 3, 4]),
+    expected = {"kinetix/cartpole_thrust": (8, 4, 0.1, 1.0, [0, 1, 2, 3, 4]),
                 "robomimic/can": (16, 8, 0.0, 1.0, list(range(8))),
                 "gym/Pendulum-v1": (8, 4, 0.3, 1.0, [0, 1, 2, 3, 4])}
     for task, (horizon, execute, action_noise, noise_scale, delays) in expected.items():
@@ -113,7 +113,7 @@ def test_train_defaults_are_what_the_pipeline_passed_before_the_profiles():
     kinetix = ("--task", LEARNED)
     assert resolved("base", *kinetix) == resolved("base", *kinetix, "--steps", "8000", "--size", "cpu")
     assert resolved("a2c2", *kinetix, *base) == resolved("a2c2", *kinetix, *base, "--steps", "6000",
-                                                         "--noise-scale", "0")
+                                                         "--noise-scale", "1")
     flow = resolved("rapac", *kinetix, *base)
     assert (flow.lr, flow.batch_size, flow.ema, flow.max_delay, flow.noise_scale) == (3e-4, 256, False, 4, None)
 
@@ -257,7 +257,7 @@ def test_a_registered_method_is_trained_evaluated_and_exported(tmp_path, toy_met
     assert train(["toy", *common, "--out", str(seed_dir / "toy"), "--base", str(seed_dir / "base" / "final.pt")]) == 0
     saved = read_checkpoint(seed_dir / "toy" / "final.pt")
     assert saved["kind"] == "toy" and saved["train"]["args"]["method"] == "toy"
-    assert saved["train"]["args"]["noise_scale"] == 0.0  # the toy copied A2C2's options: the task's scale
+    assert saved["train"]["args"]["noise_scale"] == 1.0  # the toy copied A2C2's options: the task's scale
     out = tmp_path / "eval"
     assert evaluate(["--task", LEARNED, "--methods", "naive,toy,rtc-beta1", "--delays", "1", "--episodes", "2",
                      "--num-envs", "2", "--checkpoints", str(tmp_path / "checkpoints"), "--out", str(out)]) == 0

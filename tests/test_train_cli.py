@@ -89,11 +89,11 @@ def test_a2c2_noise_scale_is_the_tasks_unless_given_and_resuming_keeps_it(tmp_pa
     assert main(["base", *common(demos, tmp_path / "base", 1)]) == 0
     base = str(tmp_path / "base" / "final.pt")
     assert main(["a2c2", *common(demos, tmp_path / "a2c2", 1, "--base", base)]) == 0
-    assert "noise scale 0.0" in capsys.readouterr().out
-    assert read_checkpoint(tmp_path / "a2c2" / "final.pt")["train"]["args"]["noise_scale"] == 0.0
-    assert load_actor(tmp_path / "a2c2" / "final.pt").train_args["noise_scale"] == 0.0
-    with pytest.raises(SystemExit, match="was trained with --noise-scale 0.0, not 1.0"):
-        main(["a2c2", *common(demos, tmp_path / "a2c2", 2, "--base", base, "--noise-scale", "1")])
+    assert "noise scale 1.0" in capsys.readouterr().out
+    assert read_checkpoint(tmp_path / "a2c2" / "final.pt")["train"]["args"]["noise_scale"] == 1.0
+    assert load_actor(tmp_path / "a2c2" / "final.pt").train_args["noise_scale"] == 1.0
+    with pytest.raises(SystemExit, match="was trained with --noise-scale 1.0, not 0.0"):
+        main(["a2c2", *common(demos, tmp_path / "a2c2", 2, "--base", base, "--noise-scale", "0")])
 
 
 def test_mismatched_resume_and_demos_are_refused(tmp_path):

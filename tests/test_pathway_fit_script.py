@@ -1,0 +1,56 @@
+"""scripts/pathway_fit.py: every method's executed actions against the expert's, offline, on the same noise."""
+
+import importlib.util
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import torch
+
+from rapac_rl.train import main as train
+from synthetic_demos import write_synthetic_demos
+
+ROOT = Path(__file__).resolve().parents[1]
+SCRIPT = ROOT / "scripts" / "pathway_fit.py"
+ENV = os.environ | {"PYTHONPATH": str(ROOT)}  # this checkout's rapac_rl, not another installed one
+
+
+def load_script():
+    spec = importlib.util.spec_from_file_location("pathway_fit", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_executed_entries_follow_the_alignment():
+    executed = load_script().executed
+    chunk = torch.arange(8.0).reshape(1, 8, 1).repeat(2, 1, 1)
+    delay = torch.tensor([0, 3])
+    assert executed(chunk, delay, 4, "request").squeeze(-1).tolist() == [[0, 1, 2, 3], [3, 4, 5, 6]]
+    assert executed(chunk, delay, 4, "response").squeeze(-1).tolist() == [[0, 1, 2, 3], [0, 1, 2, 3]]
+
+
+def test_a_pathway_that_learned_nothing_scores_as_the_base_and_a2c2_is_refused(tmp_path):
+    demos = write_synthetic_demos(tmp_path / "demos", episodes=4)
+    seed = tmp_path / "seed0"
+    common = ["--task", "kinetix/cartpole_thrust", "--demos", demos, "--batch-size", "16", "--no-progress"]
+    assert train(["base", *common, "--steps", "3", "--out", str(seed / "base")]) == 0
+    base = str(seed / "base" / "final.pt")
+    # zero-initialised LoRA factors that never move: the adapted base is the base
+    assert train(["rapac-lora", *common, "--steps", "2", "--lr", "0", "--base", base, "--out", str(seed / "rapac-lora")]) == 0
+    assert train(["rapac", *common, "--steps", "2", "--base", base, "--out", str(seed / "rapac")]) == 0
+    assert train(["a2c2", *common, "--steps", "2", "--base", base, "--out", str(seed / "a2c2")]) == 0
+    out = tmp_path / "fit.json"
+    args = [sys.executable, str(SCRIPT), "--demos", demos, "--checkpoints", str(seed), "--samples", "40", "--batch", "16"]
+    run = subprocess.run([*args, "--methods", "rapac,rapac-lora", "--out", str(out)], capture_output=True, text=True,
+                         env=ENV, check=True)
+    assert "mean squared error over the 4 executed actions" in run.stdout
+    table = json.loads(out.read_text())["table"]
+    assert sum(row["windows"] for row in table["naive"].values()) == 40
+    assert table["rapac-lora"] == table["naive"]
+    assert table["rapac"] != table["naive"]
+    assert all(row["mse"] > 0 for rows in table.values() for row in rows.values() if row["windows"])
+    refused = subprocess.run([*args, "--methods", "a2c2"], capture_output=True, text=True, env=ENV)
+    assert refused.returncode != 0 and "--methods a2c2: corrects every step" in refused.stderr

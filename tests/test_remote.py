@@ -261,7 +261,7 @@ def test_eval_remote_writes_records_with_measured_delays_and_a_trace(serve, tmp_
     from rapac_rl.cli.eval import build_parser, main, plan
     from rapac_rl.results import ResultStore
 
-    actor = load_actor(f"{PRETRAINED}/base/final.pt", noise_scale=0.0)
+    actor = load_actor(f"{PRETRAINED}/base/final.pt", noise_scale=1.0)  # the task's
     server = serve(actor)
     args = ["--task", "kinetix/cartpole_thrust", "--checkpoints", "pretrained", "--delays", "1", "--episodes", "2",
             "--num-envs", "2", "--control-hz", "30", "--remote", server.url, "--out", str(tmp_path)]

@@ -1,21 +1,31 @@
-"""How close each method's executed actions are to the expert's, offline, at every delay.
+"""What each method's chunks do at the switch to a new chunk, offline, on the demonstrations' states.
 
     python scripts/pathway_fit.py --demos data/robomimic/can.hdf5 --checkpoints pretrained/robomimic_can/seed0 \\
         --methods rapac,rapac-lora,rapac-target --samples 2048
 
-On windows of the demonstrations built as the pathways' training samples are
-(:mod:`rapac_rl.data.samples`: observation ``o_t``, pending ``a_t .. a_{t+d-1}``, ``d`` uniform
-in ``0..d_max``), every method samples a chunk from the same initial noise, and the K actions
-it would execute from the response on are compared with the expert's ``a_{t+d} .. a_{t+d+K-1}``:
-entries ``d .. d+K-1`` of a request-aligned chunk (the base, i.e. Naive, and ``rapac-lora``),
-entries ``0 .. K-1`` of a response-aligned one (``rapac``, ``rapac-target``, ``rapac-delay``).
-Prints, per delay, the mean squared error in the base's normalized action units over those
-K actions, and over the first of them alone (the switch from the pending actions to the new
-chunk), with its standard error over windows. ``--out`` also writes the numbers as JSON.
+Windows of the demonstrations: a step ``t``, a delay ``d`` uniform in ``0..d_max`` and the
+request before it at ``s = t - K`` (both in one episode, and ``t + d_max + H`` inside it).
+Every method samples its chunks from the same initial noise, and two things are measured,
+in the base's normalized action units:
 
-This separates what a pathway learned from what the closed loop does with it: a method
-whose offline error is below the base's at d >= 1 predicts the response-aligned actions
-better than the shifted base chunk does.
+- **fit**: from ``o_t`` and the expert's pending actions ``a_t .. a_{t+d-1}`` (the pathways'
+  training samples, :mod:`rapac_rl.data.samples`), the mean squared error of the K actions
+  the method would execute from the response on against the expert's ``a_{t+d} .. a_{t+d+K-1}``:
+  entries ``d .. d+K-1`` of a request-aligned chunk (the base, i.e. Naive, and ``rapac-lora``),
+  entries ``0 .. K-1`` of a response-aligned one (``rapac``, ``rapac-target``, ``rapac-delay``);
+- **switch**: as in a rollout, the pending actions of the request at ``t`` are the method's
+  own: the last ``d`` of the K actions its chunk from ``o_s`` executes (that chunk told the
+  expert's ``a_s .. a_{s+d-1}``). The squared jump from the last action executed before the
+  response (the last pending one; at ``d = 0`` the previous chunk's last) to the first
+  executed from the new chunk, against the expert's own step ``a_{t+d} - a_{t+d-1}``;
+- **mismatch** (request-aligned methods, ``d >= 1``): the squared difference between what the
+  new chunk's first ``d`` entries assume runs during the delay and the pending actions that
+  do run: the error a request-aligned chunk starts its executed part with. A
+  response-aligned chunk is told them instead.
+
+A method can fit the expert no better than the shifted base chunk and still switch more
+smoothly: the fit reads the expert's pending actions, the switch the method's own.
+``--out`` also writes the numbers as JSON.
 """
 
 from __future__ import annotations
@@ -28,7 +38,7 @@ import torch
 from tensordict import TensorDict
 
 from rapac_rl.atomic_files import atomic_write
-from rapac_rl.data.samples import sample_buffer
+from rapac_rl.data.samples import delay_conditioned, history_index
 from rapac_rl.data.task_demos import load_task_demos
 from rapac_rl.methods import load_actor
 from rapac_rl.profiles import profile
@@ -40,7 +50,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--demos", required=True, help="the demonstrations the checkpoints were trained on")
     parser.add_argument("--checkpoints", required=True, type=Path,
                         help="a seed folder: <method>/final.pt beside base/final.pt")
-    parser.add_argument("--methods", default="rapac", help="comma-separated trained methods (default: %(default)s)")
+    parser.add_argument("--methods", default="rapac", help="comma-separated trained chunk methods (default: %(default)s)")
     parser.add_argument("--samples", type=int, default=2048, help="windows, >= 1 (default: %(default)s)")
     parser.add_argument("--noise-scale", type=float, default=None,
                         help="scale of the initial noise (default: the task family's)")
@@ -58,18 +68,74 @@ def executed(chunk: torch.Tensor, delay: torch.Tensor, execute: int, alignment: 
     return chunk.gather(1, index.unsqueeze(-1).expand(*index.shape, chunk.shape[-1]))
 
 
-def squared_errors(actor, batch: TensorDict, noise: torch.Tensor, execute: int) -> tuple[torch.Tensor, torch.Tensor]:
-    """Per window: the mean squared error over the executed actions, and of the first one."""
-    delay = batch["pending", "delay"].squeeze(-1)
+def window_starts(episode: torch.Tensor, before: int, after: int) -> torch.Tensor:
+    """Steps ``t`` with ``t - before`` and ``t + after - 1`` in ``t``'s episode (episodes contiguous)."""
+    steps = torch.arange(episode.numel())
+    ok = (steps >= before) & (steps + after <= episode.numel())
+    ok[ok.clone()] &= (episode[steps[ok] - before] == episode[steps[ok]]) & (episode[steps[ok] + after - 1] == episode[steps[ok]])
+    return steps[ok]
+
+
+class Windows:
+    """Normalized observations and action windows of the demonstrations for a method's base."""
+
+    def __init__(self, demos: TensorDict, policy, execute: int, max_delay: int, generator: torch.Generator):
+        self.execute, self.max_delay, self.horizon, self.generator = execute, max_delay, policy.config.horizon, generator
+        episode = demos.get("episode")
+        obs = demos.get("observation")
+        if policy.obs_horizon > 1:
+            obs = obs[history_index(episode, policy.obs_horizon)]
+        self.obs, self.actions = policy.obs_norm.normalize(obs), policy.action_norm.normalize(demos.get("action"))
+        self.length = execute + max_delay + self.horizon
+        self.starts = window_starts(episode, execute, max_delay + self.horizon)
+        if self.starts.numel() == 0:
+            raise SystemExit(f"error: no episode of these demonstrations is longer than {self.length} steps")
+
+    def sample(self, n: int) -> dict[str, torch.Tensor]:
+        t = self.starts[torch.randint(self.starts.numel(), (n,), generator=self.generator)]
+        s = t - self.execute
+        delay = torch.randint(self.max_delay + 1, (n,), generator=self.generator)
+        actions = self.actions[s.unsqueeze(-1) + torch.arange(self.length)]  # a_s .. a_{t+d_max+H-1}
+        pad = torch.zeros(actions.shape[:2], dtype=torch.bool)
+        now = delay_conditioned(actions[:, self.execute:], pad[:, self.execute:], delay, self.horizon, self.max_delay)
+        before = delay_conditioned(actions, pad, delay, self.horizon, self.max_delay)
+        return {"obs_t": self.obs[t], "obs_s": self.obs[s], "delay": delay, "target": now["target"],
+                "pending_t": now["pending"], "pending_s": before["pending"], "mask": now["mask"],
+                "expert_step": now["target"][:, 0] - actions[torch.arange(n), self.execute + delay - 1]}
+
+
+def chunk(actor, obs: torch.Tensor, noise: torch.Tensor, pending: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """The actor's normalized chunk, told the normalized pending actions."""
     norm = actor.policy.action_norm
-    td = TensorDict(pending={"actions": norm.denormalize(batch["pending", "actions"]), "mask": batch["pending", "mask"]},
-                    batch_size=batch.batch_size)
+    td = TensorDict(pending={"actions": norm.denormalize(pending), "mask": mask}, batch_size=obs.shape[:1])
     with torch.no_grad():
-        chunk = actor.generate(batch["observation"], noise, td)
-    error = (executed(chunk, delay, execute, actor.alignment) - batch["target", "actions"][:, :execute]) ** 2
-    valid = (~batch["target", "is_pad"][:, :execute]).float()
-    per_window = (error.mean(-1) * valid).sum(-1) / valid.sum(-1).clamp(min=1)
-    return per_window, error[:, 0].mean(-1)
+        return actor.generate(obs, noise, td)
+
+
+def measure(actor, w: dict[str, torch.Tensor], noise: torch.Tensor, execute: int) -> dict[str, torch.Tensor]:
+    """Per window: the fit's squared error over the executed actions, and the squared jump at the switch."""
+    delay, mask = w["delay"], w["mask"]
+    fit = executed(chunk(actor, w["obs_t"], noise[0], w["pending_t"], mask), delay, execute, actor.alignment)
+    previous = executed(chunk(actor, w["obs_s"], noise[1], w["pending_s"], mask), delay, execute, actor.alignment)
+    slots = mask.shape[-1]
+    # the last d of the K actions the previous chunk executes are pending at t (0 at d = 0: none)
+    index = (execute - delay).unsqueeze(-1) + torch.arange(slots)
+    own = previous.gather(1, index.clamp(max=execute - 1).unsqueeze(-1).expand(-1, -1, previous.shape[-1]))
+    own = torch.where(mask.unsqueeze(-1), own, torch.zeros_like(own))
+    new = executed(chunk(actor, w["obs_t"], noise[2], own, mask), delay, execute, actor.alignment)
+    n = torch.arange(delay.numel())
+    last = previous[n, execute - 1]  # at d = 0 the previous chunk's last; else the last pending action
+    out = {"fit": ((fit - w["target"][:, :execute]) ** 2).mean((-1, -2)),
+           "switch": ((new[:, 0] - last) ** 2).mean(-1), "expert_step": (w["expert_step"] ** 2).mean(-1)}
+    if actor.alignment == "request":
+        assumed = chunk(actor, w["obs_t"], noise[2], own, mask)[:, :slots]
+        squared = ((assumed - own) ** 2).mean(-1) * mask
+        out["mismatch"] = squared.sum(-1) / mask.sum(-1).clamp(min=1)
+    return out
+
+
+def summary(values: torch.Tensor) -> dict[str, float]:
+    return {"mean": values.mean().item(), "se": (values.std() / values.numel() ** 0.5).item()}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -90,35 +156,36 @@ def main(argv: list[str] | None = None) -> int:
     if online:
         raise SystemExit(f"error: --methods {','.join(online)}: corrects every step from that step's observation, "
                          "so its chunk offline is the base's; only chunk methods are compared here")
-    base = actors["naive"].policy
     generator = torch.Generator().manual_seed(args.seed)
-    buffer = sample_buffer(demos, base.config.horizon, tasks.max_delay, args.batch, base.obs_norm, base.action_norm,
-                           generator, obs_horizon=base.obs_horizon)
-    errors = {m: ([], []) for m in actors}
-    delays = []
+    windows = Windows(demos, actors["naive"].policy, tasks.execute, tasks.max_delay, generator)
+    kept: dict[str, dict[str, list]] = {m: {"fit": [], "switch": []} | ({"mismatch": []} if a.alignment == "request" else {})
+                                        for m, a in actors.items()}
+    delays, expert = [], []
     for start in range(0, args.samples, args.batch):
-        batch = buffer.sample()[: min(args.batch, args.samples - start)]
-        noise = scale * torch.randn(batch["target", "actions"].shape, generator=generator)
-        delays.append(batch["pending", "delay"].squeeze(-1))
+        w = windows.sample(min(args.batch, args.samples - start))
+        noise = scale * torch.randn((3, *w["target"].shape), generator=generator)
+        delays.append(w["delay"])
         for method, actor in actors.items():
-            for kept, new in zip(errors[method], squared_errors(actor, batch, noise, tasks.execute)):
-                kept.append(new)
-        print(f"{start + batch.shape[0]}/{args.samples} windows", flush=True)
-    delay = torch.cat(delays)
-    table = {}
-    for method, (window, first) in errors.items():
-        window, first = torch.cat(window), torch.cat(first)
-        table[method] = {}
-        for d in range(tasks.max_delay + 1):
-            at = delay == d
-            n = int(at.sum())
-            table[method][d] = {"windows": n, "mse": window[at].mean().item(), "mse_se": (window[at].std() / n ** 0.5).item(),
-                                "first_mse": first[at].mean().item(), "first_se": (first[at].std() / n ** 0.5).item()}
-    print(f"{task}, noise scale {scale}, {args.samples} windows: mean squared error over the {tasks.execute} "
-          "executed actions [standard error]; in brackets after it, that of the first executed action")
-    print("method        " + "".join(f"{f'd={d}':>24}" for d in range(tasks.max_delay + 1)))
-    for method, rows in table.items():
-        print(f"{method:<14}" + "".join(f"{r['mse']:>8.4f} [{r['mse_se']:.4f}] ({r['first_mse']:.3f})" for r in rows.values()))
+            out = measure(actor, w, noise, tasks.execute)
+            for kind, values in kept[method].items():
+                values.append(out[kind])
+        expert.append(out["expert_step"])
+        print(f"{start + w['delay'].numel()}/{args.samples} windows", flush=True)
+    delay, expert = torch.cat(delays), torch.cat(expert)
+    rows = range(tasks.max_delay + 1)
+    table = {m: {k: {d: summary(torch.cat(v)[delay == d]) for d in rows if k != "mismatch" or d > 0}
+                 for k, v in kept[m].items()} for m in actors}
+    table["expert"] = {"switch": {d: summary(expert[delay == d]) for d in rows}}
+    print(f"{task}, noise scale {scale}, {args.samples} windows ({', '.join(str(int((delay == d).sum())) for d in rows)} "
+          f"at d = {rows[0]}..{rows[-1]}), mean [standard error], normalized action units")
+    for kind, title in (("fit", f"fit: squared error of the {tasks.execute} executed actions against the expert's"),
+                        ("switch", "switch: squared jump to the first executed action (expert: its own step)"),
+                        ("mismatch", "mismatch: squared error of what a request-aligned chunk assumes runs during the delay")):
+        print(f"\n{title}\nmethod        " + "".join(f"{f'd={d}':>18}" for d in rows))
+        for method, kinds in table.items():
+            if kind in kinds:
+                print(f"{method:<14}" + " " * 18 * (kind == "mismatch")
+                      + "".join(f"{r['mean']:>9.4f} [{r['se']:.4f}]" for r in kinds[kind].values()))
     if args.out is not None:
         record = {"task": task, "noise_scale": scale, "samples": args.samples, "seed": args.seed,
                   "checkpoints": {m: str(p) for m, p in paths.items()}, "execute": tasks.execute, "table": table}

@@ -24,12 +24,14 @@ def load_script():
     return module
 
 
-def test_executed_entries_follow_the_alignment():
-    executed = load_script().executed
+def test_executed_entries_follow_the_alignment_and_windows_stay_in_their_episode():
+    script = load_script()
     chunk = torch.arange(8.0).reshape(1, 8, 1).repeat(2, 1, 1)
     delay = torch.tensor([0, 3])
-    assert executed(chunk, delay, 4, "request").squeeze(-1).tolist() == [[0, 1, 2, 3], [3, 4, 5, 6]]
-    assert executed(chunk, delay, 4, "response").squeeze(-1).tolist() == [[0, 1, 2, 3], [0, 1, 2, 3]]
+    assert script.executed(chunk, delay, 4, "request").squeeze(-1).tolist() == [[0, 1, 2, 3], [3, 4, 5, 6]]
+    assert script.executed(chunk, delay, 4, "response").squeeze(-1).tolist() == [[0, 1, 2, 3], [0, 1, 2, 3]]
+    episode = torch.tensor([0] * 6 + [1] * 3 + [2] * 7)
+    assert script.window_starts(episode, 2, 3).tolist() == [2, 3, 11, 12, 13]
 
 
 def test_a_pathway_that_learned_nothing_scores_as_the_base_and_a2c2_is_refused(tmp_path):
@@ -46,11 +48,10 @@ def test_a_pathway_that_learned_nothing_scores_as_the_base_and_a2c2_is_refused(t
     args = [sys.executable, str(SCRIPT), "--demos", demos, "--checkpoints", str(seed), "--samples", "40", "--batch", "16"]
     run = subprocess.run([*args, "--methods", "rapac,rapac-lora", "--out", str(out)], capture_output=True, text=True,
                          env=ENV, check=True)
-    assert "mean squared error over the 4 executed actions" in run.stdout
+    assert "fit: squared error of the 4 executed actions against the expert's" in run.stdout
     table = json.loads(out.read_text())["table"]
-    assert sum(row["windows"] for row in table["naive"].values()) == 40
     assert table["rapac-lora"] == table["naive"]
-    assert table["rapac"] != table["naive"]
-    assert all(row["mse"] > 0 for rows in table.values() for row in rows.values() if row["windows"])
+    assert table["rapac"]["fit"] != table["naive"]["fit"] and table["rapac"]["switch"] != table["naive"]["switch"]
+    assert all(row["mean"] > 0 for kinds in table.values() for rows in kinds.values() for row in rows.values())
     refused = subprocess.run([*args, "--methods", "a2c2"], capture_output=True, text=True, env=ENV)
     assert refused.returncode != 0 and "--methods a2c2: corrects every step" in refused.stderr

@@ -67,6 +67,8 @@ class Sweep:
     """Where finished trainings are exported without their training state and evaluated from ("": nowhere)."""
     base_bar: tuple[tuple[str, float], ...] = ()
     """Per task: the delay-free success the base must reach before any pathway is trained."""
+    also: tuple[str, ...] = ("rapac-bypass",)
+    """Methods evaluated beside the compared ones and Table I's, on checkpoints those train (measured options)."""
 
     def base_bar_for(self, task: str) -> float | None:
         """``task``'s bar, or None where the base is not checked."""

@@ -36,6 +36,7 @@ rapac_rl.cli.profile TASK lists them); the methods trained and evaluated are the
                       is evaluated (and kept as the sweep's cell); the pipeline stops if a
                       seed's success is below BASE_BAR (empty: no check)
   ABLATION [1]        also train and evaluate the Table I variants (ablation_methods)
+                      (the profile's sweep.also, e.g. rapac-bypass, are evaluated too)
   METHODS [all]       comma-separated: train and evaluate only these of the methods above
                       (the closing tables, which need every method, are then left out)
   JOBS [1]            parallel lanes for the trainings and the evaluations (one per free core)
@@ -49,11 +50,12 @@ seeds=("${@:-0}")
 family=${task%%/*} name=${task#*/}
 profile=$(python -m rapac_rl.cli.profile --shell "$task" delays demos.root demos.suffix demos.episodes \
     demos.expert_workers demos.replay_workers sweep.episodes sweep.num_envs sweep.workers sweep.export_to \
-    sweep.base_bar base_size methods ablation_methods trained)
+    sweep.base_bar sweep.also base_size methods ablation_methods trained)
 eval "$profile"  # profile_<field>=<value> lines
 read -ra methods <<< "$profile_methods"
 compared=$(IFS=,; echo "${methods[*]}")
 if [[ ${ABLATION:-1} == 1 ]]; then read -ra more <<< "$profile_ablation_methods"; methods+=("${more[@]}"); fi
+read -ra more <<< "$profile_sweep_also"; methods+=("${more[@]}")
 if [[ -n ${METHODS:-} ]]; then
     chosen=()
     for method in ${METHODS//,/ }; do

@@ -183,7 +183,7 @@ def test_pipeline_runs_the_registry_methods_with_the_profile_defaults(tmp_path):
                for c in evaluated)
     cells = [(c[c.index("--methods") + 1], c[c.index("--delays") + 1]) for c in evaluated if "--methods" in c]
     assert cells[0] == ("naive", "0")  # BASE_BAR's cell, before any pathway is trained
-    methods = ("naive", "rtc", "a2c2", "rapac", "rapac-lora", "rapac-target")
+    methods = ("naive", "rtc", "a2c2", "rapac", "rapac-lora", "rapac-target", "rapac-bypass")
     assert set(cells[1:-1]) == {(m, str(d)) for m in methods for d in range(8)}
     assert cells[-1] == ("naive,rtc,a2c2,rapac", "0,1,2,3,4,5,6,7")
     assert evaluated[-1][-3:] == ["--ablation", "--delays", "0,1,2,3,4,5,6,7"]

@@ -174,3 +174,24 @@ def test_rapac_bypass_is_the_base_delay_free_and_the_pathway_with_pending(checkp
     bypassed, compensated = executed("rapac-bypass", 3), executed("rapac", 3)
     assert not torch.equal(bypassed, compensated)
     assert not torch.allclose(bypassed, executed("naive", 3))
+
+
+def test_several_checkpoint_roots_take_each_seed_from_the_first_that_holds_it(checkpoints, tmp_path, capsys):
+    import shutil
+
+    other = tmp_path / "other"
+    seed_dir = TASK.replace("/", "_")
+    shutil.copytree(checkpoints / seed_dir / "seed0", other / seed_dir / "seed1")
+    shutil.copytree(checkpoints / seed_dir / "seed0", other / seed_dir / "seed0")  # shadowed by the first root
+    args = ["--task", TASK, "--methods", "naive,rapac", "--delays", "0", "--seeds", "0,1", "--episodes", "2",
+            "--num-envs", "2", "--checkpoints", f"{checkpoints},{other}", "--out", str(tmp_path / "eval")]
+    assert evaluate(args) == 0
+    records = json.loads((tmp_path / "eval" / "results.json").read_text())
+    roots = {(r["method"], r["seed"]): r["checkpoint"].split(f"/{seed_dir}/")[0] for r in records}
+    assert roots == {("naive", 0): str(checkpoints), ("rapac", 0): str(checkpoints),
+                     ("naive", 1): str(other), ("rapac", 1): str(other)}
+    by_seed = {s: sorted(h for r in records if r["seed"] == s for h in r["checkpoints"].values()) for s in (0, 1)}
+    assert by_seed[0] == by_seed[1]  # the same files, found in two places
+    with pytest.raises(SystemExit):
+        evaluate([*args[:-4], "--checkpoints", ",", "--out", str(tmp_path / "none")])
+    assert "--checkpoints: give at least one folder, got ','" in capsys.readouterr().err

@@ -63,6 +63,14 @@ def _families(names: list[str]) -> str:
     return ", ".join(f"{f}/all" for f in dict.fromkeys(n.partition("/")[0] for n in names))
 
 
+def checkpoint_roots(text: str) -> tuple[Path, ...]:
+    """``--checkpoints``: comma-separated folders."""
+    roots = tuple(Path(part) for part in text.split(",") if part)
+    if not roots:
+        raise argparse.ArgumentTypeError(f"give at least one folder, got {text!r}")
+    return roots
+
+
 def parse_sampler(text: str) -> tuple[str, int]:
     """``"ddpm:100"`` -> ("ddpm", 100)."""
     name, _, steps = text.partition(":")
@@ -180,10 +188,12 @@ def build_parser() -> argparse.ArgumentParser:
                         "slows small policies down many times over)")
     parser.add_argument("--out", type=Path, default=None,
                         help="output folder (default: runs/eval/<task>, runs/eval/<family>_<n>tasks for several)")
-    parser.add_argument("--checkpoints", type=Path, default=DEFAULT_CHECKPOINTS,
-                        help="trained policies, as CHECKPOINTS/<task>/seed<s>/<trained>/final.pt; python -m "
-                        "rapac_rl.train writes them under checkpoints/ in docs/results (default: %(default)s, "
-                        "the shipped set)")
+    parser.add_argument("--checkpoints", type=checkpoint_roots, default=(DEFAULT_CHECKPOINTS,),
+                        metavar="DIR[,DIR...]",
+                        help="trained policies, as DIR/<task>/seed<s>/<trained>/final.pt; with several DIRs a seed's "
+                        "folder is taken from the first that holds it (e.g. pretrained,checkpoints: seed 0 "
+                        "shipped, the other seeds trained here); python -m rapac_rl.train writes them under "
+                        f"checkpoints/ in docs/results (default: {DEFAULT_CHECKPOINTS}, the shipped set)")
     parser.add_argument("--overwrite", action="store_true",
                         help="run every cell again, replacing the stored records of the same cells")
     parser.add_argument("--stored-only", action="store_true",

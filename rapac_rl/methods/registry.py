@@ -34,7 +34,8 @@ class MethodContext:
     seed: int
     horizon: int
     execute: int
-    checkpoints: Path
+    checkpoints: Path | tuple[Path, ...]
+    """The root of the checkpoint folders, or several: a seed's folder is taken from the first that holds it."""
     noise_scale: float = 1.0
     sampler: tuple[str, int] | None = None
     """Diffusion bases: replaces the checkpoint's sampler, e.g. ``("ddpm", 100)``."""
@@ -189,8 +190,21 @@ def _history_and_correction(frames: int, history_key: str, correction: Callable[
 
 
 def checkpoint_path(ctx: MethodContext, folder: str) -> Path:
-    """Where the train command's final checkpoint in ``folder`` for this task and seed lies."""
-    return ctx.checkpoints / ctx.task.replace("/", "_") / f"seed{ctx.seed}" / folder / "final.pt"
+    """Where the train command's final checkpoint in ``folder`` for this task and seed lies.
+
+    With several roots, the first that holds this task's seed folder (a seed's checkpoints all
+    come from one root); the first root where none does.
+
+    Examples:
+        >>> from pathlib import Path
+        >>> ctx = MethodContext("kinetix/catapult", 1, 8, 4, (Path("/nowhere"), Path("/neither")))
+        >>> checkpoint_path(ctx, "rapac").as_posix()
+        '/nowhere/kinetix_catapult/seed1/rapac/final.pt'
+    """
+    roots = ctx.checkpoints if isinstance(ctx.checkpoints, tuple) else (ctx.checkpoints,)
+    seed_dir = Path(ctx.task.replace("/", "_")) / f"seed{ctx.seed}"
+    root = next((r for r in roots if (r / seed_dir).is_dir()), roots[0])
+    return root / seed_dir / folder / "final.pt"
 
 
 _METHODS: list[Method] = []

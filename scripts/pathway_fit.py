@@ -70,10 +70,10 @@ def executed(chunk: torch.Tensor, delay: torch.Tensor, execute: int, alignment: 
 
 def window_starts(episode: torch.Tensor, before: int, after: int) -> torch.Tensor:
     """Steps ``t`` with ``t - before`` and ``t + after - 1`` in ``t``'s episode (episodes contiguous)."""
-    steps = torch.arange(episode.numel())
-    ok = (steps >= before) & (steps + after <= episode.numel())
-    ok[ok.clone()] &= (episode[steps[ok] - before] == episode[steps[ok]]) & (episode[steps[ok] + after - 1] == episode[steps[ok]])
-    return steps[ok]
+    steps, last = torch.arange(episode.numel()), episode.numel() - 1
+    first_in = episode[(steps - before).clamp(min=0)] == episode
+    last_in = episode[(steps + after - 1).clamp(max=last)] == episode
+    return steps[(steps >= before) & (steps + after - 1 <= last) & first_in & last_in]
 
 
 class Windows:
@@ -113,7 +113,8 @@ def chunk(actor, obs: torch.Tensor, noise: torch.Tensor, pending: torch.Tensor, 
 
 
 def measure(actor, w: dict[str, torch.Tensor], noise: torch.Tensor, execute: int) -> dict[str, torch.Tensor]:
-    """Per window: the fit's squared error over the executed actions, and the squared jump at the switch."""
+    """Per window: the fit's squared error over the executed actions, the squared jump at the switch and
+    (request-aligned actors) the mismatch."""
     delay, mask = w["delay"], w["mask"]
     fit = executed(chunk(actor, w["obs_t"], noise[0], w["pending_t"], mask), delay, execute, actor.alignment)
     previous = executed(chunk(actor, w["obs_s"], noise[1], w["pending_s"], mask), delay, execute, actor.alignment)
@@ -122,14 +123,12 @@ def measure(actor, w: dict[str, torch.Tensor], noise: torch.Tensor, execute: int
     index = (execute - delay).unsqueeze(-1) + torch.arange(slots)
     own = previous.gather(1, index.clamp(max=execute - 1).unsqueeze(-1).expand(-1, -1, previous.shape[-1]))
     own = torch.where(mask.unsqueeze(-1), own, torch.zeros_like(own))
-    new = executed(chunk(actor, w["obs_t"], noise[2], own, mask), delay, execute, actor.alignment)
-    n = torch.arange(delay.numel())
-    last = previous[n, execute - 1]  # at d = 0 the previous chunk's last; else the last pending action
-    out = {"fit": ((fit - w["target"][:, :execute]) ** 2).mean((-1, -2)),
-           "switch": ((new[:, 0] - last) ** 2).mean(-1), "expert_step": (w["expert_step"] ** 2).mean(-1)}
+    new_chunk = chunk(actor, w["obs_t"], noise[2], own, mask)
+    new = executed(new_chunk, delay, execute, actor.alignment)
+    last = previous[torch.arange(delay.numel()), execute - 1]  # at d = 0 the previous chunk's last, else the last pending
+    out = {"fit": ((fit - w["target"][:, :execute]) ** 2).mean((-1, -2)), "switch": ((new[:, 0] - last) ** 2).mean(-1)}
     if actor.alignment == "request":
-        assumed = chunk(actor, w["obs_t"], noise[2], own, mask)[:, :slots]
-        squared = ((assumed - own) ** 2).mean(-1) * mask
+        squared = ((new_chunk[:, :slots] - own) ** 2).mean(-1) * mask
         out["mismatch"] = squared.sum(-1) / mask.sum(-1).clamp(min=1)
     return out
 
@@ -169,7 +168,7 @@ def main(argv: list[str] | None = None) -> int:
             out = measure(actor, w, noise, tasks.execute)
             for kind, values in kept[method].items():
                 values.append(out[kind])
-        expert.append(out["expert_step"])
+        expert.append((w["expert_step"] ** 2).mean(-1))
         print(f"{start + w['delay'].numel()}/{args.samples} windows", flush=True)
     delay, expert = torch.cat(delays), torch.cat(expert)
     rows = range(tasks.max_delay + 1)

@@ -136,7 +136,7 @@ def test_a_larger_recording_noise_is_kept_replayed_and_checked(tmp_path):
     with pytest.raises(SystemExit, match="records action noise 0.5, not --action-noise 0.1"):
         demos.main(["kinetix/cartpole_thrust", "--out", str(tmp_path / "x"), "--from-record",
                     str(tmp_path / "dart.npz"), "--action-noise", str(KINETIX.action_noise)])
-    with pytest.raises(SystemExit, match="another level, seed, expert or action noise"):
+    with pytest.raises(SystemExit, match="another level, seed, expert, DAgger learner or action noise"):
         record(tmp_path / "dart", 3)
 
 
@@ -160,7 +160,7 @@ def test_an_open_loop_expert_records_whole_plans_and_replays_bit_for_bit(tmp_pat
     for key in data.keys():
         assert torch.equal(data[key], replayed[key]), key
     assert load_record(tmp_path / "open4.npz")[1]["expert"]["replan_every"] == 4
-    with pytest.raises(SystemExit, match="another level, seed, expert or action noise"):
+    with pytest.raises(SystemExit, match="another level, seed, expert, DAgger learner or action noise"):
         demos.main(ARGS + ["--episodes", "3", "--out", str(tmp_path / "open4"), "--iterations", "3"])
 
 

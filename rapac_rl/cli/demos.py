@@ -26,7 +26,7 @@ PROG = "python -m rapac_rl.demos"
 
 RECORDERS = {
     "kinetix": ("rapac_rl.cli.kinetix_demos", "record_kinetix", ("chunk", "samples", "horizon", "iterations", "replan_every",
-                                                          "action_noise")),
+                                                          "action_noise", "dagger")),
     "robomimic": ("rapac_rl.cli.robomimic_demos", "record_robomimic", ("keep_failures", "max_attempts")),
 }
 """Per task family: the module and function that record its demonstrations, and the options only it reads."""
@@ -64,6 +64,9 @@ def build_parser(prog: str = PROG) -> argparse.ArgumentParser:
                          help="plan every K steps and run each plan's first K actions open loop, as a chunk "
                          "policy executing K actions per chunk does (default: 1, re-plan every step); "
                          "--iterations 8 with K = 4 is the planning budget of K = 1")
+    kinetix.add_argument("--dagger", type=Path, metavar="CHECKPOINT",
+                         help="record DAgger episodes: this base checkpoint's chunks run and the expert labels "
+                         "every state they reach (planned_action); docs/kinetix_experts.md")
     kinetix.add_argument("--action-noise", type=non_negative_float,
                          help=f"std of the noise added to every executed action (default: "
                          f"{PROFILES['kinetix'].action_noise}, the evaluation's, or the record's); larger, the expert "

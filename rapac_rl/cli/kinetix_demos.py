@@ -25,6 +25,18 @@ the noise pushes it to (DART-style demonstrations), at the same planning cost.
 K actions open loop (delay 0), so that every K-step stretch of a demonstration is one
 coherent plan, as a chunk policy's is; K is kept in the metadata's expert entry. A replay
 serves the executed actions one by one whatever K was.
+
+``--dagger CHECKPOINT`` records DAgger episodes instead (:mod:`rapac_rl.experts.dagger`): the
+base checkpoint's chunks run delay-free (H, K and the noise scale of the Kinetix profile) and the
+expert labels every state they reach; the labels are the folder's ``planned_action``, and the
+checkpoint's hash is kept in the metadata. Give such a run its own ``--seed`` (it draws the
+action noise, the planner's samples and the learner's; a level's initial state is fixed), and
+train on both:
+
+    python -m rapac_rl.demos kinetix/car_launch --dagger pretrained/kinetix_car_launch/seed0/base/final.pt \
+        --seed 1 --episodes 100 --out data/dagger/car_launch --save-record results/kinetix_dagger/car_launch.npz
+    python -m rapac_rl.train base --task kinetix/car_launch --demos data/demos/car_launch,data/dagger/car_launch \
+        --action-key planned_action --out checkpoints/dagger/kinetix_car_launch/seed0/base
 """
 
 from __future__ import annotations
@@ -40,35 +52,63 @@ DEFAULT_CHUNK = 10
 
 def record_episodes(level: str, overrides: dict, seed: int, episodes: list[int], progress=None,
                     replay: dict | None = None, action_noise: float = KINETIX.action_noise,
-                    replan_every: int = 1) -> dict[int, dict]:
+                    replan_every: int = 1, labels: dict | None = None,
+                    learner: str | None = None) -> dict[int, dict]:
     """Runs the expert on ``episodes`` (ids) of ``level``; returns id -> per-step records.
 
-    Episodes in ``replay`` (id -> planned actions [steps, 6]) are replayed, not planned.
+    Episodes in ``replay`` (id -> the actions the env is given [steps, 6]) are replayed, not
+    planned; with ``labels`` (a DAgger record's: id -> the expert's labels) those become the
+    replayed episode's ``planned_action`` and the replayed actions its ``given_action``.
     ``action_noise`` is the std of the noise on every executed action; the expert plans every
-    ``replan_every`` steps and runs each plan's first ``replan_every`` actions.
+    ``replan_every`` steps and runs each plan's first ``replan_every`` actions. With ``learner``
+    (a base checkpoint) the episodes not replayed are DAgger episodes of that base.
     """
     import torch
 
     from rapac_rl.data.demo_records import RecordedActions
     from rapac_rl.envs.kinetix import make_kinetix_env
     from rapac_rl.experts import MPPIExpert, expert_config
+    from rapac_rl.experts.dagger import run_dagger_episode
     from rapac_rl.experts.episodes import episode_seed, run_episode
 
     torch.set_num_threads(1)
     replay = replay or {}
     env = make_kinetix_env(level, num_envs=1, action_noise=action_noise)
-    expert = None
+    expert = actor = None
     out = {}
     for episode in episodes:
         if episode in replay:
-            planner, interval = RecordedActions(replay[episode]), 1
+            out[episode] = run_episode(env, RecordedActions(replay[episode]), episode_seed(seed, episode),
+                                       record=True).records
+            if labels is not None:
+                out[episode]["given_action"] = out[episode]["planned_action"]
+                out[episode]["planned_action"] = labels[episode]
         else:
             expert = expert or MPPIExpert(env, expert_config(level, **overrides))
-            planner, interval = expert, replan_every
-        out[episode] = run_episode(env, planner, episode_seed(seed, episode), interval=interval, record=True).records
+            if learner is None:
+                out[episode] = run_episode(env, expert, episode_seed(seed, episode), interval=replan_every,
+                                           record=True).records
+            else:
+                actor = actor or dagger_learner(learner, level)
+                out[episode] = run_dagger_episode(env, expert, actor, episode_seed(seed, episode),
+                                                  execute=KINETIX.execute).records
         if progress is not None:
             progress(out[episode])
     return out
+
+
+def dagger_learner(checkpoint: str, level: str):
+    """The base checkpoint's actor as a DAgger episode runs it: the profile's noise scale, its own generator."""
+    import torch
+
+    from rapac_rl.methods.registry import load_actor
+    from rapac_rl.policies.checkpoint import read_checkpoint
+
+    kind = read_checkpoint(checkpoint, task=f"kinetix/{level}")["kind"]
+    if kind != "base":
+        raise fail(f"--dagger {checkpoint} is a {kind!r} checkpoint: DAgger episodes run a base policy")
+    return load_actor(checkpoint, task=f"kinetix/{level}", generator=torch.Generator(),
+                      noise_scale=KINETIX.noise_scale)
 
 
 def _check_replayed(records: dict[int, dict], recorded: dict) -> None:
@@ -85,11 +125,12 @@ def record_kinetix(args: argparse.Namespace) -> None:
     """Records (or replays) the episodes ``args`` (:func:`rapac_rl.cli.demos.parse_args`) ask for."""
     from concurrent.futures import ProcessPoolExecutor
 
-    from rapac_rl.data.demo_records import load_record, record_metadata, save_record
+    from rapac_rl.data.demo_records import load_record, load_record_labels, record_metadata, save_record
     from rapac_rl.data.demos import add_chunk, finished_episodes, new_metadata, read_metadata
     from rapac_rl.envs.kinetix import LEVELS
     from rapac_rl.envs.kinetix.env import MAX_STEPS
     from rapac_rl.experts import expert_config
+    from rapac_rl.policies.checkpoint import CheckpointError, file_hash
     from rapac_rl.progress import progress_bar
 
     level = args.task.partition("/")[2]
@@ -99,9 +140,19 @@ def record_kinetix(args: argparse.Namespace) -> None:
     expert = {"name": "mppi", "config": expert_config(level, **overrides).to_dict()}
     if (args.replan_every or 1) > 1:  # left out at 1, so that older records' experts still compare equal
         expert["replan_every"] = args.replan_every
-    replay, recorded = {}, None
+    if args.dagger is not None and (args.replan_every or 1) > 1:
+        raise fail(f"--dagger labels every state; it does not combine with --replan-every {args.replan_every}")
+    learner = None
+    if args.dagger is not None:
+        try:
+            dagger_learner(str(args.dagger), level)
+        except (OSError, CheckpointError) as error:
+            raise fail(f"--dagger {args.dagger}: {error}") from None
+        learner = {"checkpoint": str(args.dagger), "sha256": file_hash(args.dagger)}
+    replay, recorded, labels = {}, None, None
     if args.from_record:
         replay, recorded = load_record(args.from_record)
+        labels = load_record_labels(args.from_record)
         if recorded["level"] != level:
             raise fail(f"{args.from_record} records {recorded['level']}, not {level}")
         if args.seed is not None and args.seed != recorded["seed"]:
@@ -113,20 +164,25 @@ def record_kinetix(args: argparse.Namespace) -> None:
     else:
         noise = KINETIX.action_noise if args.action_noise is None else args.action_noise
         fresh = new_metadata(level, args.seed or 0, KINETIX.demos.episodes, expert,
-                             action_noise=noise, max_steps=MAX_STEPS)
+                             action_noise=noise, max_steps=MAX_STEPS, **({"learner": learner} if learner else {}))
     episodes = args.episodes or (len(replay) if replay else KINETIX.demos.episodes)
     args.out.mkdir(parents=True, exist_ok=True)
     meta = read_metadata(args.out) or fresh
-    run = ("level", "seed", "expert", "action_noise")
-    if [meta[k] for k in run] != [fresh[k] for k in run]:
-        raise fail(f"{args.out} holds demonstrations of another level, seed, expert or action noise "
-                   f"than {args.from_record or 'this command'}")
+    run = ("level", "seed", "expert", "learner", "action_noise")
+    if [meta.get(k) for k in run] != [fresh.get(k) for k in run]:
+        raise fail(f"{args.out} holds demonstrations of another level, seed, expert, DAgger learner or action "
+                   f"noise than {args.from_record or 'this command'}")
     meta["episodes_requested"] = episodes
     done = finished_episodes(meta)
     todo = [e for e in range(episodes) if e not in done]
-    if meta["expert"] != expert and any(e not in replay for e in todo):
-        raise fail(f"episodes {[e for e in todo if e not in replay][:5]}... are not in "
+    unrecorded = [e for e in todo if e not in replay]
+    if meta["expert"] != expert and unrecorded:
+        raise fail(f"episodes {unrecorded[:5]}... are not in "
                    f"{args.from_record}, and its expert differs from this version's")
+    if meta.get("learner") is not None and unrecorded and meta["learner"]["sha256"] != (learner or {}).get("sha256"):
+        raise fail(f"episodes {unrecorded[:5]}... are not in {args.from_record}: recording them needs --dagger "
+                   f"with the record's learner {meta['learner']['checkpoint']} (SHA-256 {meta['learner']['sha256'][:12]})")
+    learner_path = None if meta.get("learner") is None else str(args.dagger or meta["learner"]["checkpoint"])
     chunk = args.chunk or DEFAULT_CHUNK
     replan_every = meta["expert"].get("replan_every", 1)
     chunks = [todo[i:i + chunk] for i in range(0, len(todo), chunk)]
@@ -142,11 +198,13 @@ def record_kinetix(args: argparse.Namespace) -> None:
     if args.workers <= 1:
         for part in chunks:
             finish(record_episodes(level, overrides, meta["seed"], part, progress=lambda _: bar.update(1),
-                                   replay=replay, action_noise=meta["action_noise"], replan_every=replan_every))
+                                   replay=replay, action_noise=meta["action_noise"], replan_every=replan_every,
+                                   labels=labels, learner=learner_path))
     else:
         with ProcessPoolExecutor(args.workers) as pool:
             jobs = [pool.submit(record_episodes, level, overrides, meta["seed"], c, None,
-                                {e: replay[e] for e in c if e in replay}, meta["action_noise"], replan_every)
+                                {e: replay[e] for e in c if e in replay}, meta["action_noise"], replan_every,
+                                None if labels is None else {e: labels[e] for e in c if e in labels}, learner_path)
                     for c in chunks]
             for job in jobs:  # in order, so chunks are listed by episode id
                 records = job.result()

@@ -114,7 +114,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help=f"what to train: {', '.join(names)}")
     parser.add_argument("--task", required=True, help="env name, e.g. kinetix/cartpole_thrust")
     parser.add_argument("--demos", required=True,
-                        help="demonstration folder (python -m rapac_rl.demos) or robomimic-layout HDF5 file")
+                        help="demonstration folder (python -m rapac_rl.demos) or robomimic-layout HDF5 file; several joined "
+                        "by commas train on all of them (e.g. demonstrations and DAgger episodes)")
     parser.add_argument("--action-key", default="action", choices=("action", "planned_action"),
                         help="the demonstrations' actions to clone: action (executed, after the recording's "
                         "action noise and clipping) or planned_action (Kinetix: the expert's, before the noise); "

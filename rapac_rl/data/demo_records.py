@@ -8,6 +8,10 @@ actions the env was given. A record keeps just those, about 24 bytes per step, i
 rapac_rl.demos ... --from-record`` replays it into the full folder and checks every
 episode's length and outcome against the record's. Records load without pickle.
 
+A record of DAgger episodes (:mod:`rapac_rl.experts.dagger`) also keeps ``given_action``, the
+learner's actions: those are what its replay gives the env, and ``planned_action`` holds the
+expert's labels, which the replay copies from the record.
+
 Example:
     >>> import tempfile, numpy as np
     >>> from rapac_rl.data.demos import add_chunk
@@ -32,7 +36,7 @@ import numpy as np
 from rapac_rl.atomic_files import atomic_write
 from .demos import load_demos, new_metadata
 
-RUN_FIELDS = ("level", "seed", "episodes_requested", "expert", "action_noise", "max_steps")
+RUN_FIELDS = ("level", "seed", "episodes_requested", "expert", "learner", "action_noise", "max_steps")
 
 
 def save_record(folder: str | Path, path: str | Path) -> Path:
@@ -42,20 +46,31 @@ def save_record(folder: str | Path, path: str | Path) -> Path:
     ids, steps = np.unique(episode, return_counts=True)
     kept = {k: meta[k] for k in RUN_FIELDS + ("episode_success", "episode_steps") if k in meta}
     path = Path(path)
+    given = {"given_action": demos["given_action"].numpy()} if "given_action" in demos.keys() else {}
     with atomic_write(path) as tmp:
-        np.savez_compressed(tmp, planned_action=demos["planned_action"].numpy(),
+        np.savez_compressed(tmp, planned_action=demos["planned_action"].numpy(), **given,
                             episode=ids.astype(np.int64), steps=steps.astype(np.int64),
                             metadata=np.array(json.dumps(kept, sort_keys=True)))
     return path
 
 
+def _per_episode(f, key: str) -> dict[int, np.ndarray]:
+    bounds = np.cumsum(np.concatenate([[0], f["steps"]]))
+    return {int(e): f[key][a:b] for e, a, b in zip(f["episode"], bounds[:-1], bounds[1:])}
+
+
 def load_record(path: str | Path) -> tuple[dict[int, np.ndarray], dict]:
-    """Episode id -> planned actions [steps, 6], and the recorded run's metadata."""
+    """Episode id -> the actions its replay gives the env [steps, 6] (the planned ones, or a DAgger
+    record's ``given_action``), and the recorded run's metadata."""
     with np.load(path, allow_pickle=False) as f:
-        meta = json.loads(str(f["metadata"]))
-        bounds = np.cumsum(np.concatenate([[0], f["steps"]]))
-        actions = {int(e): f["planned_action"][a:b] for e, a, b in zip(f["episode"], bounds[:-1], bounds[1:])}
-    return actions, meta
+        key = "given_action" if "given_action" in f.files else "planned_action"
+        return _per_episode(f, key), json.loads(str(f["metadata"]))
+
+
+def load_record_labels(path: str | Path) -> dict[int, np.ndarray] | None:
+    """A DAgger record's labels: episode id -> the expert's actions [steps, 6]; None for another record."""
+    with np.load(path, allow_pickle=False) as f:
+        return _per_episode(f, "planned_action") if "given_action" in f.files else None
 
 
 def record_metadata(meta: dict) -> dict:
@@ -85,4 +100,4 @@ class RecordedActions:
         return self.actions[self.t:]
 
 
-__all__ = ["save_record", "load_record", "record_metadata", "RecordedActions"]
+__all__ = ["save_record", "load_record", "load_record_labels", "record_metadata", "RecordedActions"]

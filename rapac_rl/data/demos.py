@@ -12,6 +12,8 @@ action            [T, 6] float32  the executed action (env ``applied_action``: n
 planned_action    [T, 6] float32  the expert's action before noise and clipping
 reward            [T, 1] float32  sparse reward of the step
 done, success     [T, 1] bool     the episode ended at this step / ended in success
+given_action      [T, 6] float32  DAgger episodes only: the learner's action the env was given
+                                  (``planned_action`` is then the expert's label of the state)
 episode, step     [T] int64       episode id and the step's index within its episode
 ================  ==============  ==========================================================
 
@@ -79,6 +81,8 @@ def _chunk_tensordict(episodes: dict[int, dict[str, np.ndarray]]) -> TensorDict:
             "observation": torch.as_tensor(rec["observation"], dtype=torch.float32),
             "action": torch.as_tensor(rec["action"], dtype=torch.float32),
             "planned_action": torch.as_tensor(rec["planned_action"], dtype=torch.float32),
+            **({"given_action": torch.as_tensor(rec["given_action"], dtype=torch.float32)}
+               if "given_action" in rec else {}),
             "reward": torch.as_tensor(rec["reward"], dtype=torch.float32).reshape(n, 1),
             "done": torch.as_tensor(rec["done"], dtype=torch.bool).reshape(n, 1),
             "success": torch.as_tensor(rec["success"], dtype=torch.bool).reshape(n, 1),

@@ -30,7 +30,9 @@ def load_task_demos(path: str | Path, filter_key: str | None = None) -> tuple[Te
     """The demonstration steps at ``path`` and the task they hold (None where the file does not say).
 
     Args:
-        path: a demonstrations folder or a robomimic-layout HDF5 file.
+        path: a demonstrations folder or a robomimic-layout HDF5 file, or several joined by
+            commas (e.g. demonstrations and DAgger episodes): their steps in that order, episode
+            ids renumbered to stay distinct, with the entries all of them hold.
         filter_key: HDF5 only: read the demos of ``mask/<filter_key>`` (e.g. ``"train"``).
 
     Examples:
@@ -46,6 +48,8 @@ def load_task_demos(path: str | Path, filter_key: str | None = None) -> tuple[Te
         >>> steps["observation"].shape, task
         (torch.Size([3, 23]), 'robomimic/can')
     """
+    if "," in str(path):
+        return _joined([load_task_demos(part, filter_key) for part in str(path).split(",")], str(path))
     path = Path(path)
     if path.suffix in HDF5_SUFFIXES:
         from rapac_rl.data.robomimic_hdf5 import env_args, load_robomimic_hdf5
@@ -57,6 +61,21 @@ def load_task_demos(path: str | Path, filter_key: str | None = None) -> tuple[Te
 
     demos, metadata = load_demos(path)
     return demos, metadata.get("env")
+
+
+def _joined(parts: list[tuple[TensorDict, str | None]], path: str) -> tuple[TensorDict, str | None]:
+    tasks = {task for _, task in parts}
+    if len(tasks) > 1:
+        raise ValueError(f"{path} joins demonstrations of several tasks: {sorted(map(str, tasks))}")
+    keys = set.intersection(*(set(demos.keys()) for demos, _ in parts))
+    steps, offset = [], 0
+    for demos, _ in parts:
+        demos = demos.select(*keys).clone(recurse=False)
+        episode = demos.get("episode")
+        demos.set("episode", episode - episode.min() + offset)
+        offset = int(demos.get("episode").max()) + 1
+        steps.append(demos)
+    return torch.cat(steps), tasks.pop()
 
 
 def with_actions(demos: TensorDict, key: str) -> TensorDict:

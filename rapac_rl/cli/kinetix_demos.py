@@ -42,6 +42,7 @@ train on both:
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 from rapac_rl.arguments import fail
 from rapac_rl.profiles import KINETIX
@@ -102,13 +103,22 @@ def dagger_learner(checkpoint: str, level: str):
     import torch
 
     from rapac_rl.methods.registry import load_actor
-    from rapac_rl.policies.checkpoint import read_checkpoint
 
-    kind = read_checkpoint(checkpoint, task=f"kinetix/{level}")["kind"]
-    if kind != "base":
-        raise fail(f"--dagger {checkpoint} is a {kind!r} checkpoint: DAgger episodes run a base policy")
     return load_actor(checkpoint, task=f"kinetix/{level}", generator=torch.Generator(),
                       noise_scale=KINETIX.noise_scale)
+
+
+def check_dagger_learner(checkpoint: Path, level: str) -> dict:
+    """The metadata entry of ``--dagger``'s checkpoint (path and SHA-256), after checking it is a base of ``level``."""
+    from rapac_rl.policies.checkpoint import CheckpointError, file_hash, read_checkpoint
+
+    try:
+        kind = read_checkpoint(checkpoint, task=f"kinetix/{level}")["kind"]
+    except (OSError, CheckpointError) as error:
+        raise fail(f"--dagger {checkpoint}: {error}") from None
+    if kind != "base":
+        raise fail(f"--dagger {checkpoint} is a {kind!r} checkpoint: DAgger episodes run a base policy")
+    return {"checkpoint": str(checkpoint), "sha256": file_hash(checkpoint)}
 
 
 def _check_replayed(records: dict[int, dict], recorded: dict) -> None:
@@ -130,7 +140,6 @@ def record_kinetix(args: argparse.Namespace) -> None:
     from rapac_rl.envs.kinetix import LEVELS
     from rapac_rl.envs.kinetix.env import MAX_STEPS
     from rapac_rl.experts import expert_config
-    from rapac_rl.policies.checkpoint import CheckpointError, file_hash
     from rapac_rl.progress import progress_bar
 
     level = args.task.partition("/")[2]
@@ -142,13 +151,7 @@ def record_kinetix(args: argparse.Namespace) -> None:
         expert["replan_every"] = args.replan_every
     if args.dagger is not None and (args.replan_every or 1) > 1:
         raise fail(f"--dagger labels every state; it does not combine with --replan-every {args.replan_every}")
-    learner = None
-    if args.dagger is not None:
-        try:
-            dagger_learner(str(args.dagger), level)
-        except (OSError, CheckpointError) as error:
-            raise fail(f"--dagger {args.dagger}: {error}") from None
-        learner = {"checkpoint": str(args.dagger), "sha256": file_hash(args.dagger)}
+    learner = None if args.dagger is None else check_dagger_learner(args.dagger, level)
     replay, recorded, labels = {}, None, None
     if args.from_record:
         replay, recorded = load_record(args.from_record)
@@ -182,7 +185,7 @@ def record_kinetix(args: argparse.Namespace) -> None:
     if meta.get("learner") is not None and unrecorded and meta["learner"]["sha256"] != (learner or {}).get("sha256"):
         raise fail(f"episodes {unrecorded[:5]}... are not in {args.from_record}: recording them needs --dagger "
                    f"with the record's learner {meta['learner']['checkpoint']} (SHA-256 {meta['learner']['sha256'][:12]})")
-    learner_path = None if meta.get("learner") is None else str(args.dagger or meta["learner"]["checkpoint"])
+    learner_path = None if learner is None else learner["checkpoint"]
     chunk = args.chunk or DEFAULT_CHUNK
     replan_every = meta["expert"].get("replan_every", 1)
     chunks = [todo[i:i + chunk] for i in range(0, len(todo), chunk)]

@@ -119,6 +119,34 @@ def test_the_medium_mixer_trains_and_a_size_its_policy_lacks_is_refused(tmp_path
     assert "--size medium does not exist for --policy dit; known: cpu, paper" in capsys.readouterr().err
 
 
+def test_init_continues_a_base_from_its_exported_weights(tmp_path, capsys):
+    from rapac_rl.export import export_checkpoint
+
+    demos = write_synthetic_demos(tmp_path / "demos", episodes=4)
+    assert main(["base", *common(demos, tmp_path / "base", 3)]) == 0
+    exported = export_checkpoint(tmp_path / "base" / "final.pt", tmp_path / "half.pt", half=True)
+    start = read_checkpoint(exported)
+    assert main(["base", *common(demos, tmp_path / "still", 1, "--init", str(exported), "--lr", "0")]) == 0
+    assert "starting from the weights of" in capsys.readouterr().out
+    still = read_checkpoint(tmp_path / "still" / "final.pt")
+    assert all(torch.equal(v, start["state"][k].float()) for k, v in still["state"].items())
+    assert still["train"]["init"] == {"path": str(exported), "hash": start["hash"]}
+    assert read_checkpoint(export_checkpoint(tmp_path / "still" / "final.pt", tmp_path / "again.pt"))["train"][
+        "init"]["hash"] == start["hash"]
+    assert main(["base", *common(demos, tmp_path / "moved", 2, "--init", str(exported))]) == 0
+    moved = read_checkpoint(tmp_path / "moved" / "final.pt")["state"]
+    assert any(not torch.equal(v, start["state"][k].float()) for k, v in moved.items())
+
+    with pytest.raises(SystemExit, match="--init .* is a base of"):
+        main(["base", *common(demos, tmp_path / "paper", 1, "--init", str(exported), "--size", "paper")])
+    with pytest.raises(SystemExit, match="--init .*missing.pt: no such file"):
+        main(["base", *common(demos, tmp_path / "none", 1, "--init", str(tmp_path / "missing.pt"))])
+    with pytest.raises(SystemExit) as refused:
+        main(["rapac", *common(demos, tmp_path / "rapac", 1, "--base", str(exported), "--init", str(exported))])
+    assert refused.value.code == 2
+    assert "--init applies to base training" in capsys.readouterr().err
+
+
 def test_learning_rate_warms_up_then_follows_its_schedule():
     from rapac_rl.cli.train import learning_rate
 

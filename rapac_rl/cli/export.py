@@ -5,8 +5,8 @@
 copies ``SOURCE/<task>/seed<s>/<folder>/final.pt`` to the same place under ``DEST`` for
 every training found (the base, and each method that trains its own checkpoint), dropping
 the optimizer and RNG state (a third of the size of a final checkpoint, and not needed to
-evaluate). Weights, specs, the training's resolved configuration and the adapters' base
-references are kept, so ``python -m rapac_rl.eval --checkpoints DEST`` loads them and
+evaluate). Weights, specs, the training's resolved configuration, the base a ``--init`` run started
+from and the adapters' base references are kept, so ``python -m rapac_rl.eval --checkpoints DEST`` loads them and
 adapters still refuse any other base.
 
 ``--half`` stores the weight matrices in float16 (half the bytes; they load back into
@@ -40,8 +40,9 @@ def export_checkpoint(source: str | Path, dest: str | Path, half: bool = False) 
 
     data = read_checkpoint(source)
     train = data.pop("train", {})
-    if "args" in train:
-        data["train"] = {"args": train["args"]}
+    kept = {key: train[key] for key in ("args", "init") if key in train}
+    if kept:
+        data["train"] = kept
     if half:
         data["state"] = {name: t.half() if t.dtype == torch.float32 and t.numel() >= HALF_MIN_ELEMENTS else t
                          for name, t in data["state"].items()}

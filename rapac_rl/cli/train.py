@@ -14,6 +14,10 @@ EMA weights). Every setting left out takes the task family's value (below, from
 rapac_rl/profiles.py). ``--demos`` is a demonstrations folder (``python -m rapac_rl.demos``)
 or a robomimic-layout HDF5 file.
 
+``--init`` continues a base from weights alone (an exported checkpoint keeps no optimizer
+state): the run starts from those weights with a fresh optimizer and schedule, and its
+checkpoints name the initial base by content hash (``train.init``, kept by the export).
+
 Each run writes ``OUT/latest.pt`` every ``--save-every`` steps, every ``--save-minutes``
 minutes and on Ctrl-C, and ``OUT/final.pt`` at the end (all :mod:`rapac_rl.policies.checkpoint`
 files, with the optimizer and RNG states and, under ``train.args``, the run's resolved
@@ -64,6 +68,8 @@ class TrainConfig(Recipe):
     demos: str
     out: str
     base: str | None
+    init: str | None
+    """Base: the base checkpoint whose weights the run starts from (its optimizer and schedule start afresh)."""
     action_key: str
     episodes: int | None
     filter_key: str | None
@@ -129,6 +135,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--filter-key", help="HDF5 demos: train on mask/<key> only (e.g. train); default: all demos")
     parser.add_argument("--out", required=True, help="output folder (checkpoints, logs)")
     parser.add_argument("--base", help="the base checkpoint a method trains on")
+    parser.add_argument("--init", help="base: start from this base checkpoint's weights (e.g. a committed export "
+                        "under pretrained/, float16 or not; same task, model and size) instead of a fresh "
+                        "initialisation: the optimizer, the EMA and the learning-rate schedule start afresh, so "
+                        "training continues across sessions from weights alone; a resumed run ignores it "
+                        "(OUT/latest.pt holds the weights)")
     parser.add_argument("--variant", choices=("lora", "target", "delay", "full"),
                         help="rapac: the Table I variant (rapac --variant lora is rapac-lora; default: full)")
     parser.add_argument("--policy", choices=("flow", "dit"),
@@ -290,10 +301,14 @@ def run(config: TrainConfig) -> None:
     except ValueError as error:
         raise fail(f"--demos {config.demos}: {error}") from None
     job = training.job(config, demos, generator)
-    optimizer = torch.optim.AdamW(job.params, lr=config.lr, weight_decay=config.weight_decay)
-    ema = EMA(job.params) if config.ema else None
     out = Path(config.out)
     latest, start = out / "latest.pt", 0
+    init = None
+    if config.init is not None and not latest.exists():
+        init = initial_weights(config.init, config.task, job)
+        print(f"starting from the weights of {config.init} (sha256 {init['hash'][:16]}...)")
+    optimizer = torch.optim.AdamW(job.params, lr=config.lr, weight_decay=config.weight_decay)
+    ema = EMA(job.params) if config.ema else None
     if latest.exists():
         saved = read_checkpoint(latest, kind=training.kind, task=config.task)
         if saved["spec"] != job.spec:
@@ -316,6 +331,7 @@ def run(config: TrainConfig) -> None:
         generator.set_state(saved["train"]["generator"])
         torch.set_rng_state(saved["train"]["torch_rng"])
         start = saved["train"]["step"]
+        init = saved["train"].get("init")
         print(f"resuming from {latest} at step {start}")
 
     def save(path: Path, step: int) -> None:
@@ -323,6 +339,8 @@ def run(config: TrainConfig) -> None:
                  "torch_rng": torch.get_rng_state(), "args": asdict(config)}
         if ema is not None:
             train.update(ema=ema.state_dict(), trained=[p.detach().clone() for p in job.params])
+        if init is not None:
+            train["init"] = init
         with ema.applied() if ema is not None else contextlib.nullcontext():
             save_checkpoint(path, kind=training.kind, task=config.task, spec=job.spec, state=job.state(),
                             base=job.base, train=train)
@@ -366,6 +384,28 @@ def run(config: TrainConfig) -> None:
     save(latest, max(start, config.steps))
     save(out / "final.pt", max(start, config.steps))
     print(f"wrote {out / 'final.pt'}")
+
+
+def initial_weights(path: str, task: str, job) -> dict:
+    """Loads the weights of the base checkpoint ``path`` into ``job`` (a base training of the same
+    spec); returns its provenance, ``{"path", "hash"}``, for the run's checkpoints."""
+    import torch
+
+    from rapac_rl.arguments import fail
+    from rapac_rl.policies.checkpoint import CheckpointError, read_checkpoint
+
+    try:
+        data = read_checkpoint(path, kind="base", task=task)
+    except FileNotFoundError:
+        raise fail(f"--init {path}: no such file") from None
+    except CheckpointError as error:
+        raise fail(f"--init {path}: {error}") from None
+    if data["spec"] != job.spec:
+        raise fail(f"--init {path} is a base of {data['spec']}, not of this run's {job.spec}")
+    own = job.state()
+    job.load_state({name: tensor.to(own[name].dtype) if name in own else tensor
+                    for name, tensor in data["state"].items()})
+    return {"path": str(path), "hash": data["hash"]}
 
 
 class _StopRequest:

@@ -64,4 +64,4 @@ def base_actor(data: dict, policy: ChunkGenerator, **keys) -> GeneratorActor:
 
 BASE = register_training("base", Training(
     kind="base", description="the delay-free base policy, by behaviour cloning", job=base_job, actor=base_actor,
-    needs_base=False, options=("quaternion_features",)))
+    needs_base=False, options=("quaternion_features", "init")))

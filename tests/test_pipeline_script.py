@@ -54,3 +54,12 @@ def test_methods_must_be_the_pipelines_own_before_anything_runs(tmp_path):
     assert ("error: METHODS names rtc-hard, not one of: naive rtc a2c2 rapac rapac-lora rapac-target "
             "rapac-bypass") in done.stderr
     assert not (tmp_path / "demos").exists()
+
+
+def test_kinetix_protocol3_helps_and_refuses_a_level_without_a_record(tmp_path):
+    script = str(ROOT / "scripts" / "kinetix_protocol3.sh")
+    shown = subprocess.run([script, "--help"], capture_output=True, text=True, timeout=60)
+    assert shown.returncode == 0 and "RERECORD" in shown.stdout
+    refused = subprocess.run([script, "no_such_level"], cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert refused.returncode == 2
+    assert "no record demo_records/kinetix/no_such_level.npz" in refused.stderr

@@ -1,0 +1,56 @@
+#!/usr/bin/env bash
+# Issue 19's redo of one Kinetix level at protocol 3 (the fixed port, the paper's sampling):
+# seed 0 exported in float16 to pretrained/ (the committed weights), the other seeds' checkpoints
+# kept local under checkpoints/p3, every cell of every seed into results/kinetix_protocol3/.
+# Every step resumes where it stopped; rerun the same command after an interruption.
+set -euo pipefail
+
+usage() {
+    cat <<USAGE
+usage: scripts/kinetix_protocol3.sh LEVEL [SEED ...]
+
+  LEVEL   a Kinetix level with a committed record, e.g. catapult (ls demo_records/kinetix/)
+  SEED    training seeds (default: 0 1 2); seed 0's checkpoints are exported to pretrained/
+
+Environment (defaults in brackets):
+  RERECORD [none]   N: first record the level's demonstrations again on the fixed port (N expert
+                    episodes, one worker) into demo_records/kinetix/LEVEL.npz, which is committed
+                    (for the levels whose old episodes no longer end as recorded, docs/kinetix.md)
+  COMMIT [1]        1: commit every checkpoint of seed 0, every cell and a new record as they land
+
+Each seed is one scripts/pipeline.sh run (DEMOS=data/demos_p3, CKPTS=checkpoints/p3); once every
+seed is evaluated the level's tables over the seeds are printed, as docs/results/kinetix.md shows.
+USAGE
+}
+[[ $# -ge 1 && $1 != -h && $1 != --help ]] || { usage; [[ $# -ge 1 ]]; exit $?; }
+level=$1; shift
+seeds=("${@:-0 1 2}")
+read -ra seeds <<< "${seeds[*]}"
+commit=${COMMIT:-1}
+record=demo_records/kinetix/$level.npz
+[[ -f $record ]] || { echo "error: no record $record: LEVEL $level is not a Kinetix level with demonstrations" >&2; exit 2; }
+if [[ -n ${RERECORD:-} ]]; then
+    marker=data/demos_p3/$level.rerecorded
+    if [[ ! -f $marker ]]; then
+        python -m rapac_rl.demos "kinetix/$level" --episodes "$RERECORD" --out "data/demos_p3/$level" --workers 1 \
+            --save-record "$record"
+        if [[ $commit == 1 ]]; then
+            ( flock 9; git add -- "$record" && git commit -q -m "$record: recorded again on the fixed port ($RERECORD episodes)" -- "$record"
+            ) 9>"${TMPDIR:-/tmp}/pipeline_commit.lock"
+        fi
+        touch "$marker"
+    fi
+fi
+common=(COMMIT="$commit" CKPTS=checkpoints/p3 DEMOS=data/demos_p3 RESULTS=results/kinetix_protocol3)
+for seed in "${seeds[@]}"; do
+    if [[ $seed == 0 ]]; then
+        env "${common[@]}" HALF=1 PRETRAINED=pretrained scripts/pipeline.sh "kinetix/$level" 0
+    else
+        env "${common[@]}" PRETRAINED= scripts/pipeline.sh "kinetix/$level" "$seed"
+    fi
+done
+seed_list=$(IFS=,; echo "${seeds[*]}")
+for table in "" --ablation; do
+    python -m rapac_rl.eval --task "kinetix/$level" --seeds "$seed_list" --episodes 100 \
+        --checkpoints pretrained,checkpoints/p3 --out results/kinetix_protocol3 --stored-only $table
+done

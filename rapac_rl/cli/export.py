@@ -5,9 +5,9 @@
 copies ``SOURCE/<task>/seed<s>/<folder>/final.pt`` to the same place under ``DEST`` for
 every training found (the base, and each method that trains its own checkpoint), dropping
 the optimizer and RNG state (a third of the size of a final checkpoint, and not needed to
-evaluate). Weights, specs, the training's resolved configuration, the base a ``--init`` run started
-from and the adapters' base references are kept, so ``python -m rapac_rl.eval --checkpoints DEST`` loads them and
-adapters still refuse any other base.
+evaluate). Weights, specs, the training's resolved configuration, the base a ``--init``
+run started from and the adapters' base references are kept, so ``python -m rapac_rl.eval
+--checkpoints DEST`` loads them and adapters still refuse any other base.
 
 ``--half`` stores the weight matrices in float16 (half the bytes; they load back into
 float32 modules), and the small tensors (biases, normalizer statistics) as they are. A base

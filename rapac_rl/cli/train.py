@@ -388,9 +388,8 @@ def run(config: TrainConfig) -> None:
 
 def initial_weights(path: str, task: str, job) -> dict:
     """Loads the weights of the base checkpoint ``path`` into ``job`` (a base training of the same
-    spec); returns its provenance, ``{"path", "hash"}``, for the run's checkpoints."""
-    import torch
-
+    spec; float16 weights load into its float32 parameters); returns its provenance,
+    ``{"path", "hash"}``, for the run's checkpoints."""
     from rapac_rl.arguments import fail
     from rapac_rl.policies.checkpoint import CheckpointError, read_checkpoint
 
@@ -402,9 +401,7 @@ def initial_weights(path: str, task: str, job) -> dict:
         raise fail(f"--init {path}: {error}") from None
     if data["spec"] != job.spec:
         raise fail(f"--init {path} is a base of {data['spec']}, not of this run's {job.spec}")
-    own = job.state()
-    job.load_state({name: tensor.to(own[name].dtype) if name in own else tensor
-                    for name, tensor in data["state"].items()})
+    job.load_state(data["state"])
     return {"path": str(path), "hash": data["hash"]}
 
 

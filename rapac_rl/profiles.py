@@ -17,7 +17,7 @@ Examples:
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 
 
 @dataclass(frozen=True)
@@ -124,7 +124,9 @@ KINETIX = TaskProfile(
     action_noise=0.1,  # RTC's
     noise_scale=1.0,  # the paper's and RTC's N(0, I); scale 0 is a measured variant (docs/results/kinetix.md,
     # "Sampling noise")
-    base_policy="flow", base=_FLOW_BASE,
+    # 8,000 steps left the bases at a third of grasp_easy's expert, 32,000 reach 0.7 of it (docs/results/kinetix.md,
+    # "Longer base training")
+    base_policy="flow", base=replace(_FLOW_BASE, steps=32_000),
     pathway=Recipe(steps=6000, batch_size=256, lr=3e-4, weight_decay=1e-4, warmup_steps=0, lr_schedule="constant",
                    ema=False),
     ablation=_LEARNED_ABLATION,

@@ -111,7 +111,7 @@ def test_train_defaults_are_what_the_pipeline_passed_before_the_profiles():
     assert (pathway.steps, pathway.batch_size, pathway.lr, pathway.warmup_steps, pathway.noise_scale) == \
         (4000, 128, 5e-4, 500, 1.0)
     kinetix = ("--task", LEARNED)
-    assert resolved("base", *kinetix) == resolved("base", *kinetix, "--steps", "8000", "--size", "cpu")
+    assert resolved("base", *kinetix) == resolved("base", *kinetix, "--steps", "32000", "--size", "cpu")
     assert resolved("a2c2", *kinetix, *base) == resolved("a2c2", *kinetix, *base, "--steps", "6000",
                                                          "--noise-scale", "1")
     flow = resolved("rapac", *kinetix, *base)

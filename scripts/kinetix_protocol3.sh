@@ -18,6 +18,8 @@ Environment (defaults in brackets):
                     (for the levels whose old episodes no longer end as recorded, docs/kinetix.md)
   COMMIT [1]        1: commit every checkpoint of seed 0, every cell and a new record as they land
 
+Seed 0 reuses the committed checkpoints in pretrained/kinetix_LEVEL/seed0; it stops with an error
+if that base was trained for other than the profile's (or BASE_STEPS') steps.
 Each seed is one scripts/pipeline.sh run (DEMOS=data/demos_p3, CKPTS=checkpoints/p3); once every
 seed is evaluated the level's tables over the seeds are printed, as docs/results/kinetix.md shows.
 USAGE
@@ -29,6 +31,17 @@ read -ra seeds <<< "${seeds[*]}"
 commit=${COMMIT:-1}
 record=demo_records/kinetix/$level.npz
 [[ -f $record ]] || { echo "error: no record $record: LEVEL $level is not a Kinetix level with demonstrations" >&2; exit 2; }
+committed=pretrained/kinetix_$level/seed0/base/final.pt
+if [[ " ${seeds[*]} " == *" 0 "* && -f $committed ]]; then  # seed 0 reuses a committed base: it must be the profile's
+    trained=$(python -c "import sys, torch
+print(torch.load(sys.argv[1], weights_only=True).get('train', {}).get('args', {}).get('steps', 'unknown'))" "$committed")
+    wanted=${BASE_STEPS:-$(python -m rapac_rl.cli.profile "kinetix/$level" base.steps)}
+    if [[ $trained != "$wanted" ]]; then
+        echo "error: $committed was trained for $trained steps, not the $wanted the base trains for now; to redo" \
+             "seed 0 on a new base, remove its committed checkpoints first (git rm -r pretrained/kinetix_$level/seed0)" >&2
+        exit 2
+    fi
+fi
 if [[ -n ${RERECORD:-} ]]; then
     marker=data/demos_p3/$level.rerecorded
     if [[ ! -f $marker ]]; then

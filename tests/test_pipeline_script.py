@@ -63,3 +63,19 @@ def test_kinetix_protocol3_helps_and_refuses_a_level_without_a_record(tmp_path):
     refused = subprocess.run([script, "no_such_level"], cwd=ROOT, capture_output=True, text=True, timeout=60)
     assert refused.returncode == 2
     assert "no record demo_records/kinetix/no_such_level.npz" in refused.stderr
+
+
+def test_kinetix_protocol3_refuses_a_committed_base_of_other_steps(tmp_path):
+    (tmp_path / "demo_records" / "kinetix").mkdir(parents=True)
+    (tmp_path / "demo_records" / "kinetix" / "catapult.npz").touch()
+    base = tmp_path / "pretrained" / "kinetix_catapult" / "seed0" / "base"
+    base.mkdir(parents=True)
+    torch.save({"train": {"args": {"steps": 8000}}}, base / "final.pt")
+    script = str(ROOT / "scripts" / "kinetix_protocol3.sh")
+    refused = subprocess.run([script, "catapult", "0"], cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert refused.returncode == 2
+    assert "was trained for 8000 steps, not the 32000" in refused.stderr
+    assert "git rm -r pretrained/kinetix_catapult/seed0" in refused.stderr
+    other_seeds = subprocess.run([script, "catapult", "1"], cwd=tmp_path, capture_output=True, text=True, timeout=120,
+                                 env=os.environ | {"COMMIT": "0"})
+    assert "was trained for" not in other_seeds.stderr

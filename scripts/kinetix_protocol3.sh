@@ -33,8 +33,8 @@ record=demo_records/kinetix/$level.npz
 [[ -f $record ]] || { echo "error: no record $record: LEVEL $level is not a Kinetix level with demonstrations" >&2; exit 2; }
 committed=pretrained/kinetix_$level/seed0/base/final.pt
 if [[ " ${seeds[*]} " == *" 0 "* && -f $committed ]]; then  # seed 0 reuses a committed base: it must be the profile's
-    trained=$(python -c "import sys, torch
-print(torch.load(sys.argv[1], weights_only=True).get('train', {}).get('args', {}).get('steps', 'unknown'))" "$committed")
+    trained=$(python -c "import sys; from rapac_rl.policies.checkpoint import read_checkpoint
+print(read_checkpoint(sys.argv[1], kind='base').get('train', {}).get('args', {}).get('steps', 'unknown'))" "$committed")
     wanted=${BASE_STEPS:-$(python -m rapac_rl.cli.profile "kinetix/$level" base.steps)}
     if [[ $trained != "$wanted" ]]; then
         echo "error: $committed was trained for $trained steps, not the $wanted the base trains for now; to redo" \

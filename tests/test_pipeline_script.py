@@ -11,6 +11,7 @@ import pytest
 import torch
 
 import rapac_rl.demos as demos
+from rapac_rl.policies.checkpoint import save_checkpoint
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -70,7 +71,8 @@ def test_kinetix_protocol3_refuses_a_committed_base_of_other_steps(tmp_path):
     (tmp_path / "demo_records" / "kinetix" / "catapult.npz").touch()
     base = tmp_path / "pretrained" / "kinetix_catapult" / "seed0" / "base"
     base.mkdir(parents=True)
-    torch.save({"train": {"args": {"steps": 8000}}}, base / "final.pt")
+    save_checkpoint(base / "final.pt", kind="base", task="kinetix/catapult", spec={}, state={},
+                    train={"args": {"steps": 8000}})
     script = str(ROOT / "scripts" / "kinetix_protocol3.sh")
     refused = subprocess.run([script, "catapult", "0"], cwd=tmp_path, capture_output=True, text=True, timeout=120)
     assert refused.returncode == 2

@@ -38,7 +38,7 @@ def dagger(learner, tmp_path_factory):
 
 
 def test_the_learner_acts_and_the_expert_labels_every_state(learner, dagger):
-    from rapac_rl.cli.kinetix_demos import dagger_learner
+    from rapac_rl.cli.kinetix_demos import base_actor
     from rapac_rl.envs.kinetix import make_kinetix_env
     from rapac_rl.experts import MPPIExpert, expert_config
     from rapac_rl.experts.episodes import episode_seed
@@ -52,7 +52,7 @@ def test_the_learner_acts_and_the_expert_labels_every_state(learner, dagger):
     env = make_kinetix_env("cartpole_thrust", num_envs=1, action_noise=KINETIX.action_noise)
     env.set_seed(seed)
     obs = env.reset()["observation"]
-    actor = dagger_learner(str(learner), "cartpole_thrust")
+    actor = base_actor(str(learner), "cartpole_thrust", KINETIX.noise_scale)
     actor.generator.manual_seed(seed)
     chunk = actor(TensorDict(observation=obs, batch_size=[1]))["action_chunk"][0]
     assert torch.allclose(first["given_action"][:KINETIX.execute], chunk[:KINETIX.execute])

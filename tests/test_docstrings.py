@@ -31,6 +31,8 @@ MODULES = [
     "rapac_rl.experts.cost",
     "rapac_rl.experts.mppi",
     "rapac_rl.experts.episodes",
+    "rapac_rl.experts.teacher",
+    "rapac_rl.experts.dagger",
     "rapac_rl.envs.robomimic.tasks",
     "rapac_rl.envs.robomimic.suite",
     "rapac_rl.envs.robomimic.env",

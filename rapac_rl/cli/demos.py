@@ -26,7 +26,8 @@ PROG = "python -m rapac_rl.demos"
 
 RECORDERS = {
     "kinetix": ("rapac_rl.cli.kinetix_demos", "record_kinetix", ("chunk", "samples", "horizon", "iterations", "replan_every",
-                                                          "action_noise", "dagger")),
+                                                          "action_noise", "dagger", "teacher",
+                                                          "teacher_noise_scale", "teacher_execute")),
     "robomimic": ("rapac_rl.cli.robomimic_demos", "record_robomimic", ("keep_failures", "max_attempts")),
 }
 """Per task family: the module and function that record its demonstrations, and the options only it reads."""
@@ -67,6 +68,14 @@ def build_parser(prog: str = PROG) -> argparse.ArgumentParser:
     kinetix.add_argument("--dagger", type=Path, metavar="CHECKPOINT",
                          help="record DAgger episodes: this base checkpoint's chunks run and the expert labels "
                          "every state they reach (planned_action); docs/kinetix_experts.md")
+    kinetix.add_argument("--teacher", type=Path, metavar="CHECKPOINT",
+                         help="record this base checkpoint's own episodes, sampled deterministically: its actions "
+                         "are the labels (planned_action); docs/kinetix_experts.md")
+    kinetix.add_argument("--teacher-noise-scale", type=non_negative_float,
+                         help="--teacher: scale of the teacher's initial noise (default: 0, deterministic)")
+    kinetix.add_argument("--teacher-execute", type=positive_int, metavar="K",
+                         help="--teacher: control steps between the teacher's chunks (default: 1, a new chunk "
+                         "at every step)")
     kinetix.add_argument("--action-noise", type=non_negative_float,
                          help=f"std of the noise added to every executed action (default: "
                          f"{PROFILES['kinetix'].action_noise}, the evaluation's, or the record's); larger, the expert "

@@ -37,6 +37,17 @@ train on both:
         --seed 1 --episodes 100 --out data/dagger/car_launch --save-record results/kinetix_dagger/car_launch.npz
     python -m rapac_rl.train base --task kinetix/car_launch --demos data/demos/car_launch,data/dagger/car_launch \
         --action-key planned_action --out checkpoints/dagger/kinetix_car_launch/seed0/base
+
+``--teacher CHECKPOINT`` records a trained base's own episodes instead
+(:mod:`rapac_rl.experts.teacher`): sampled from zero noise (``--teacher-noise-scale``) with a new
+chunk at every step (``--teacher-execute``), it is a function of the observation, so every label
+of its demonstrations is one the state determines. Its path, hash and settings are the
+metadata's expert entry, so the record replays without it:
+
+    python -m rapac_rl.demos kinetix/grasp_easy --teacher pretrained/kinetix_grasp_easy/teacher/final.pt \
+        --episodes 200 --out data/teacher/grasp_easy --save-record demo_records/kinetix_teacher/grasp_easy.npz
+    python -m rapac_rl.train base --task kinetix/grasp_easy --demos data/teacher/grasp_easy \
+        --action-key planned_action --out checkpoints/teacher/kinetix_grasp_easy/seed0/base
 """
 
 from __future__ import annotations
@@ -54,7 +65,7 @@ DEFAULT_CHUNK = 10
 def record_episodes(level: str, overrides: dict, seed: int, episodes: list[int], progress=None,
                     replay: dict | None = None, action_noise: float = KINETIX.action_noise,
                     replan_every: int = 1, labels: dict | None = None,
-                    learner: str | None = None) -> dict[int, dict]:
+                    learner: str | None = None, teacher: dict | None = None) -> dict[int, dict]:
     """Runs the expert on ``episodes`` (ids) of ``level``; returns id -> per-step records.
 
     Episodes in ``replay`` (id -> the actions the env is given [steps, 6]) are replayed, not
@@ -62,7 +73,8 @@ def record_episodes(level: str, overrides: dict, seed: int, episodes: list[int],
     replayed episode's ``planned_action`` and the replayed actions its ``given_action``.
     ``action_noise`` is the std of the noise on every executed action; the expert plans every
     ``replan_every`` steps and runs each plan's first ``replan_every`` actions. With ``learner``
-    (a base checkpoint) the episodes not replayed are DAgger episodes of that base.
+    (a base checkpoint) the episodes not replayed are DAgger episodes of that base; with
+    ``teacher`` (the metadata's teacher entry) they are that base's own episodes.
     """
     import torch
 
@@ -71,6 +83,7 @@ def record_episodes(level: str, overrides: dict, seed: int, episodes: list[int],
     from rapac_rl.experts import MPPIExpert, expert_config
     from rapac_rl.experts.dagger import run_dagger_episode
     from rapac_rl.experts.episodes import episode_seed, run_episode
+    from rapac_rl.experts.teacher import run_teacher_episode
 
     torch.set_num_threads(1)
     replay = replay or {}
@@ -84,13 +97,17 @@ def record_episodes(level: str, overrides: dict, seed: int, episodes: list[int],
             if labels is not None:
                 out[episode]["given_action"] = out[episode]["planned_action"]
                 out[episode]["planned_action"] = labels[episode]
+        elif teacher is not None:
+            actor = actor or base_actor(teacher["checkpoint"], level, teacher["noise_scale"])
+            out[episode] = run_teacher_episode(env, actor, episode_seed(seed, episode),
+                                               execute=teacher["execute"]).records
         else:
             expert = expert or MPPIExpert(env, expert_config(level, **overrides))
             if learner is None:
                 out[episode] = run_episode(env, expert, episode_seed(seed, episode), interval=replan_every,
                                            record=True).records
             else:
-                actor = actor or dagger_learner(learner, level)
+                actor = actor or base_actor(learner, level, KINETIX.noise_scale)
                 out[episode] = run_dagger_episode(env, expert, actor, episode_seed(seed, episode),
                                                   execute=KINETIX.execute).records
         if progress is not None:
@@ -98,27 +115,41 @@ def record_episodes(level: str, overrides: dict, seed: int, episodes: list[int],
     return out
 
 
-def dagger_learner(checkpoint: str, level: str):
-    """The base checkpoint's actor as a DAgger episode runs it: the profile's noise scale, its own generator."""
+def base_actor(checkpoint: str, level: str, noise_scale: float):
+    """The base checkpoint's actor as a DAgger or teacher episode runs it: its own generator."""
     import torch
 
     from rapac_rl.methods.registry import load_actor
 
-    return load_actor(checkpoint, task=f"kinetix/{level}", generator=torch.Generator(),
-                      noise_scale=KINETIX.noise_scale)
+    return load_actor(checkpoint, task=f"kinetix/{level}", generator=torch.Generator(), noise_scale=noise_scale)
 
 
-def check_dagger_learner(checkpoint: Path, level: str) -> dict:
-    """The metadata entry of ``--dagger``'s checkpoint (path and SHA-256), after checking it is a base of ``level``."""
+def check_base(checkpoint: Path, level: str, option: str) -> dict:
+    """The metadata entry of ``option``'s checkpoint (path and SHA-256), after checking it is a base of ``level``."""
     from rapac_rl.policies.checkpoint import CheckpointError, file_hash, read_checkpoint
 
     try:
         kind = read_checkpoint(checkpoint, task=f"kinetix/{level}")["kind"]
     except (OSError, CheckpointError) as error:
-        raise fail(f"--dagger {checkpoint}: {error}") from None
+        raise fail(f"{option} {checkpoint}: {error}") from None
     if kind != "base":
-        raise fail(f"--dagger {checkpoint} is a {kind!r} checkpoint: DAgger episodes run a base policy")
+        raise fail(f"{option} {checkpoint} is a {kind!r} checkpoint: {option} runs a base policy")
     return {"checkpoint": str(checkpoint), "sha256": file_hash(checkpoint)}
+
+
+def teacher_entry(args: argparse.Namespace, level: str) -> dict | None:
+    """The metadata's expert entry of a ``--teacher`` run (None without one), after checking the teacher options."""
+    if args.teacher is None:
+        given = [o for o in ("teacher_noise_scale", "teacher_execute") if getattr(args, o) is not None]
+        if given:
+            raise fail(f"--{given[0].replace('_', '-')} applies to --teacher runs only")
+        return None
+    given = [o for o in ("samples", "horizon", "iterations", "replan_every", "dagger") if getattr(args, o) is not None]
+    if given:
+        raise fail(f"--teacher records a base's own episodes; it does not combine with --{given[0].replace('_', '-')}")
+    return {"name": "teacher", **check_base(args.teacher, level, "--teacher"),
+            "noise_scale": 0.0 if args.teacher_noise_scale is None else args.teacher_noise_scale,
+            "execute": args.teacher_execute or 1}
 
 
 def _check_replayed(records: dict[int, dict], recorded: dict) -> None:
@@ -146,12 +177,13 @@ def record_kinetix(args: argparse.Namespace) -> None:
     if level not in LEVELS:
         raise fail(f"unknown level {level!r}; expected one of {LEVELS}")
     overrides = {k: getattr(args, k) for k in ("samples", "horizon", "iterations") if getattr(args, k)}
-    expert = {"name": "mppi", "config": expert_config(level, **overrides).to_dict()}
+    teacher = teacher_entry(args, level)
+    expert = teacher or {"name": "mppi", "config": expert_config(level, **overrides).to_dict()}
     if (args.replan_every or 1) > 1:  # left out at 1, so that older records' experts still compare equal
         expert["replan_every"] = args.replan_every
     if args.dagger is not None and (args.replan_every or 1) > 1:
         raise fail(f"--dagger labels every state; it does not combine with --replan-every {args.replan_every}")
-    learner = None if args.dagger is None else check_dagger_learner(args.dagger, level)
+    learner = None if args.dagger is None else check_base(args.dagger, level, "--dagger")
     replay, recorded, labels = {}, None, None
     if args.from_record:
         replay, recorded = load_record(args.from_record)
@@ -188,6 +220,7 @@ def record_kinetix(args: argparse.Namespace) -> None:
     learner_path = None if learner is None else learner["checkpoint"]
     chunk = args.chunk or DEFAULT_CHUNK
     replan_every = meta["expert"].get("replan_every", 1)
+    teacher = meta["expert"] if meta["expert"].get("name") == "teacher" else None
     chunks = [todo[i:i + chunk] for i in range(0, len(todo), chunk)]
     bar = progress_bar(episodes, level, initial=len(done))
 
@@ -202,12 +235,13 @@ def record_kinetix(args: argparse.Namespace) -> None:
         for part in chunks:
             finish(record_episodes(level, overrides, meta["seed"], part, progress=lambda _: bar.update(1),
                                    replay=replay, action_noise=meta["action_noise"], replan_every=replan_every,
-                                   labels=labels, learner=learner_path))
+                                   labels=labels, learner=learner_path, teacher=teacher))
     else:
         with ProcessPoolExecutor(args.workers) as pool:
             jobs = [pool.submit(record_episodes, level, overrides, meta["seed"], c, None,
                                 {e: replay[e] for e in c if e in replay}, meta["action_noise"], replan_every,
-                                None if labels is None else {e: labels[e] for e in c if e in labels}, learner_path)
+                                None if labels is None else {e: labels[e] for e in c if e in labels}, learner_path,
+                                teacher)
                     for c in chunks]
             for job in jobs:  # in order, so chunks are listed by episode id
                 records = job.result()

@@ -28,13 +28,12 @@ from __future__ import annotations
 import numpy as np
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
-from torchrl.envs import TransformedEnv
 
 from rapac_rl.envs.kinetix import KinetixEnv
 from rapac_rl.policies import ChunkActor
-from rapac_rl.transforms import DelayedActionChunk
 
 from .episodes import Episode, Planner
+from .teacher import learner_rollout, rollout_records
 
 
 class LabellingPolicy:
@@ -67,25 +66,14 @@ def run_dagger_episode(env: KinetixEnv, expert: Planner, learner, seed: int, exe
         The episode, its records as :func:`~rapac_rl.experts.run_episode`'s with ``planned_action``
         the expert's labels and ``given_action`` the learner's actions.
     """
-    if learner.policy.obs_horizon != 1:
-        raise ValueError(f"the learner reads {learner.policy.obs_horizon} observation frames; "
-                         "DAgger episodes run single-frame learners only")
-    executor = DelayedActionChunk(learner.policy.config.horizon, execute, delay=0, alignment="request")
-    delayed = TransformedEnv(env, executor)
-    env.set_seed(seed)
     expert.rng = np.random.default_rng(seed)
     expert.reset()
-    learner.generator.manual_seed(seed)
     policy = LabellingPolicy(learner, expert)
-    limit = env.max_steps if max_steps is None else min(max_steps, env.max_steps)
-    rollout = delayed.rollout(limit, policy)[0]
-    nxt = rollout["next"]
-    records = {"observation": rollout["observation"].numpy(), "action": nxt["applied_action"].numpy(),
-               "planned_action": np.stack(policy.labels).astype(np.float32),
-               "given_action": nxt["executed_action"].numpy(),
-               "reward": nxt["reward"][:, 0].numpy().astype(np.float64),
-               "done": nxt["done"][:, 0].numpy(), "success": nxt["success"][:, 0].numpy()}
-    return Episode(success=bool(nxt["success"][-1]), steps=len(rollout), records=records)
+    rollout = learner_rollout(env, learner, seed, execute, max_steps, policy=policy)
+    records = rollout_records(rollout)
+    records["given_action"] = records["planned_action"]
+    records["planned_action"] = np.stack(policy.labels).astype(np.float32)
+    return Episode(success=bool(records["success"][-1]), steps=len(rollout), records=records)
 
 
 __all__ = ["LabellingPolicy", "run_dagger_episode"]

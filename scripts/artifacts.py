@@ -33,7 +33,8 @@ def describe(path: Path, root: Path = ROOT) -> tuple[str, str]:
     checkpoint = torch.load(root / path, map_location="cpu", weights_only=True)
     family = checkpoint["spec"].get("family", "flow") if checkpoint["kind"] == "base" else ""
     if checkpoint["kind"] == "base":
-        return f"base ({family})", checkpoint["hash"][:12]
+        role = "teacher base" if path.parent.name == "teacher" else "base"
+        return f"{role} ({family})", checkpoint["hash"][:12]
     return f"{checkpoint['kind']} pathway, base {checkpoint['base']['hash'][:12]}", ""
 
 
@@ -55,7 +56,9 @@ def main(argv: list[str] | None = None) -> int:
     print("Trained weights and demonstrations that later work needs are kept in git, so a fresh")
     print("checkout continues where work stopped. `pretrained/<task>/seed<s>/<method>/final.pt` are")
     print("exported checkpoints (weights only, `torch.load(weights_only=True)`; a pathway holds only")
-    print("its own weights and names its base by content hash); `demo_records/<family>/<task>.npz`")
+    print("its own weights and names its base by content hash; `pretrained/<task>/teacher/final.pt` is the")
+    print("base whose own episodes are the teacher's demonstrations, docs/kinetix_experts.md);")
+    print("`demo_records/<family>/<task>.npz` (the expert's) and `demo_records/teacher/<family>/<task>.npz`")
     print("replay into the demonstrations (`python -m rapac_rl.demos ... --from-record`, or")
     print("`python -m rapac_rl.envs.robomimic.record ... --from-record`). Written by")
     print("`python scripts/artifacts.py > docs/artifacts.md`.\n")

@@ -24,8 +24,8 @@ rapac_rl.cli.profile TASK lists them); the methods trained and evaluated are the
   BASE_ARGS [none]    more base training flags (the base's recipe is the profile's base.*:
                       docs/results/robomimic.md for RoboMimic's)
   STEPS [pathway.steps]  optimizer steps of every method trained on the base
-  ACTION_KEY [action]  the demonstrations' entry every training clones: planned_action for a
-                      teacher's demonstrations (python -m rapac_rl.demos --teacher)
+  TRAIN_ARGS [none]   more flags of every training, the base's and the methods' (e.g.
+                      "--action-key planned_action --successful-only" on a teacher's demonstrations)
   RESULTS [results/<family>]  SIZE [base_size]  base size: cpu, medium or paper
   EVAL_EPISODES [sweep.episodes]  NUM_ENVS [sweep.num_envs]  env copies per evaluation worker
   EVAL_WORKERS [sweep.workers]  collector processes per evaluation
@@ -118,8 +118,8 @@ evaluated=${pretrained:-$ckpts}
 train() { local seed=$1 trained=$2; shift 2
     local out; out=$(ckpt_dir "$seed")/$trained
     [[ -n $pretrained && -f $pretrained/$(seed_dir "$seed")/$trained/final.pt ]] && return 0
-    python -m rapac_rl.train "$@" --task "$task" --demos "$demos" --seed "$seed" --out "$out" --no-progress \
-        ${ACTION_KEY:+--action-key "$ACTION_KEY"}
+    # shellcheck disable=SC2086  # TRAIN_ARGS is a list of flags
+    python -m rapac_rl.train "$@" --task "$task" --demos "$demos" --seed "$seed" --out "$out" --no-progress ${TRAIN_ARGS:-}
     if [[ -n $pretrained ]]; then
         local dest=$pretrained/$(seed_dir "$seed")/$trained/final.pt
         python -c "import sys; from rapac_rl.export import export_checkpoint; export_checkpoint(*sys.argv[1:3], half=sys.argv[3] == '1')" \

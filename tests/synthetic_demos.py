@@ -28,11 +28,14 @@ def synthetic_episode(rng: np.random.Generator, length: int, planned_offset: flo
 
 
 def write_synthetic_demos(folder, episodes: int = 6, level: str = "cartpole_thrust", seed: int = 0,
-                          planned_offset: float = 0.0) -> str:
-    """Writes ``episodes`` synthetic episodes of 20-40 steps in two chunks; returns the folder."""
+                          planned_offset: float = 0.0, failed: tuple[int, ...] = ()) -> str:
+    """Writes ``episodes`` synthetic episodes of 20-40 steps in two chunks (those in ``failed`` end
+    without success); returns the folder."""
     rng = np.random.default_rng(seed)
     meta = new_metadata(level=level, seed=seed, episodes=episodes, expert={"name": "synthetic"})
     recorded = {e: synthetic_episode(rng, int(rng.integers(20, 41)), planned_offset) for e in range(episodes)}
+    for e in failed:
+        recorded[e]["success"][:] = False
     half = episodes // 2
     meta = add_chunk(folder, meta, {e: recorded[e] for e in range(half)})
     add_chunk(folder, meta, {e: recorded[e] for e in range(half, episodes)})

@@ -81,3 +81,22 @@ def test_kinetix_protocol3_refuses_a_committed_base_of_other_steps(tmp_path):
     other_seeds = subprocess.run([script, "catapult", "1"], cwd=tmp_path, capture_output=True, text=True, timeout=120,
                                  env=os.environ | {"COMMIT": "0"})
     assert "was trained for" not in other_seeds.stderr
+
+
+def test_kinetix_teacher_helps_and_refuses_a_seed0_not_trained_on_the_teachers_demonstrations(tmp_path):
+    script = str(ROOT / "scripts" / "kinetix_teacher.sh")
+    shown = subprocess.run([script, "--help"], capture_output=True, text=True, timeout=60)
+    assert shown.returncode == 0 and "TEACHER_EPISODES" in shown.stdout
+    refused = subprocess.run([script, "no_such_level"], cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert refused.returncode == 2 and "no record demo_records/kinetix/no_such_level.npz" in refused.stderr
+    (tmp_path / "demo_records" / "kinetix").mkdir(parents=True)
+    (tmp_path / "demo_records" / "kinetix" / "catapult.npz").touch()
+    base = tmp_path / "pretrained" / "kinetix_catapult" / "seed0" / "base"
+    base.mkdir(parents=True)
+    save_checkpoint(base / "final.pt", kind="base", task="kinetix/catapult", spec={}, state={},
+                    train={"args": {"demos": "data/demos_p3/catapult"}})
+    refused = subprocess.run([script, "catapult", "0"], cwd=tmp_path, capture_output=True, text=True, timeout=120,
+                             env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert refused.returncode == 2
+    assert "was trained on data/demos_p3/catapult, not the teacher's demonstrations" in refused.stderr
+    assert "git mv pretrained/kinetix_catapult/seed0/base/final.pt pretrained/kinetix_catapult/teacher/final.pt" in refused.stderr

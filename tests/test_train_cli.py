@@ -81,6 +81,20 @@ def test_episodes_trains_on_the_first_episodes_only(tmp_path):
         main(["base", *common(demos, tmp_path / "five", 1, "--episodes", "5")])
 
 
+def test_successful_only_trains_on_the_episodes_that_succeed(tmp_path):
+    demos = write_synthetic_demos(tmp_path / "demos", episodes=4, failed=(1, 2))
+    assert main(["base", *common(demos, tmp_path / "kept", 1, "--successful-only")]) == 0
+    kept = load_actor(tmp_path / "kept" / "final.pt", task=TASK).policy.obs_norm
+    steps, _ = load_task_demos(demos)
+    expected = Normalizer(kept.size, kept.mode).fit(steps["observation"][torch.isin(steps["episode"], torch.tensor([0, 3]))])
+    assert torch.allclose(kept.loc, expected.loc)
+    with pytest.raises(SystemExit, match="was trained with --successful-only True, not False"):
+        main(["base", *common(demos, tmp_path / "kept", 2)])
+    none = write_synthetic_demos(tmp_path / "failures", episodes=2, failed=(0, 1))
+    with pytest.raises(SystemExit, match="none of these demonstrations' 2 episodes ends in success"):
+        main(["base", *common(none, tmp_path / "none", 1, "--successful-only")])
+
+
 def test_a2c2_noise_scale_is_the_tasks_unless_given_and_resuming_keeps_it(tmp_path, capsys):
     demos = write_synthetic_demos(tmp_path / "demos", episodes=4)
     with pytest.raises(SystemExit) as refused:

@@ -72,6 +72,8 @@ class TrainConfig(Recipe):
     """Base: the base checkpoint whose weights the run starts from (its optimizer and schedule start afresh)."""
     action_key: str
     episodes: int | None
+    successful_only: bool
+    """Train on the episodes that end in success only."""
     filter_key: str | None
     noise_scale: float | None
     """A2C2: the scale of the base's initial noise in the chunks its head learns to correct."""
@@ -128,6 +130,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "default: action")
     parser.add_argument("--episodes", type=int,
                         help="train on the first N demonstration episodes only (a data-size ablation); default: all")
+    parser.add_argument("--successful-only", action="store_true",
+                        help="train on the demonstration episodes that end in success only (after --episodes); "
+                        "default: every episode")
     parser.add_argument("--noise-scale", type=float,
                         help="a2c2: scale of the base's initial noise in the chunks the head learns to correct; "
                         "train at the scale it will be evaluated at (default: the task's, as python -m "
@@ -281,7 +286,7 @@ def run(config: TrainConfig) -> None:
     from torchrl.record.loggers import get_logger
 
     from rapac_rl.arguments import fail
-    from rapac_rl.data.task_demos import first_episodes, load_task_demos, with_actions
+    from rapac_rl.data.task_demos import first_episodes, load_task_demos, successful_episodes, with_actions
     from rapac_rl.methods import trainings
     from rapac_rl.policies.checkpoint import read_checkpoint, save_checkpoint
     from rapac_rl.policies.ema import EMA
@@ -298,6 +303,8 @@ def run(config: TrainConfig) -> None:
         demos = with_actions(demos, config.action_key)
         if config.episodes is not None:
             demos = first_episodes(demos, config.episodes)
+        if config.successful_only:
+            demos = successful_episodes(demos)
     except ValueError as error:
         raise fail(f"--demos {config.demos}: {error}") from None
     job = training.job(config, demos, generator)

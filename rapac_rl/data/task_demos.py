@@ -114,3 +114,24 @@ def first_episodes(demos: TensorDict, count: int) -> TensorDict:
     if not 1 <= count <= len(ids):
         raise ValueError(f"asked for the first {count} episodes, but these demonstrations hold {len(ids)}")
     return demos[torch.isin(episodes, ids[:count])]
+
+
+def successful_episodes(demos: TensorDict) -> TensorDict:
+    """The steps of the episodes of ``demos`` that end in success (RTC trains on those only).
+
+    Examples:
+        >>> import torch
+        >>> demos = TensorDict(episode=torch.tensor([0, 0, 1, 2, 2]),
+        ...                    success=torch.tensor([[False], [True], [False], [False], [True]]), batch_size=[5])
+        >>> successful_episodes(demos)["episode"].tolist()
+        [0, 0, 2, 2]
+    """
+    if "success" not in demos.keys():
+        raise ValueError("these demonstrations have no 'success' entry to keep the successful episodes by")
+    episodes, success = demos["episode"], demos["success"].reshape(-1)
+    ids, counts = torch.unique_consecutive(episodes, return_counts=True)
+    kept = ids[success[counts.cumsum(0) - 1]]
+    if not len(kept):
+        raise ValueError(f"none of these demonstrations' {len(ids)} episodes ends in success")
+    return demos[torch.isin(episodes, kept)]
+

@@ -73,7 +73,7 @@ class Job:
     """The base checkpoint it trains on (None for the base itself)."""
 
 
-TRAINING_DATA = MappingProxyType({"action_key": "action", "episodes": None})
+TRAINING_DATA = MappingProxyType({"action_key": "action", "episodes": None, "successful_only": False})
 """The settings that choose any training's data, with the values of runs saved before they existed."""
 
 

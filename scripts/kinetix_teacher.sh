@@ -1,0 +1,95 @@
+#!/usr/bin/env bash
+# One Kinetix level on a teacher's demonstrations (docs/results/kinetix.md, "Teacher demonstrations"):
+# the teacher is seed 0's base cloned from the MPPI expert's demonstrations (protocol 3's recipe),
+# run deterministically (noise scale 0, a new chunk every step) to record demonstrations whose
+# labels the state determines; every seed's base and pathways are then trained on those.
+# Every step resumes where it stopped; rerun the same command after an interruption.
+set -euo pipefail
+
+usage() {
+    cat <<USAGE
+usage: scripts/kinetix_teacher.sh LEVEL [SEED ...]
+
+  LEVEL   a Kinetix level with a committed record, e.g. grasp_easy (ls demo_records/kinetix/)
+  SEED    training seeds (default: 0 1 2); seed 0's checkpoints are exported to pretrained/
+
+Steps:
+  1. the teacher, pretrained/kinetix_LEVEL/teacher/final.pt: if it is not committed, seed 0's base
+     is trained on the expert's demonstrations (data/demos_p3/LEVEL, replayed from
+     demo_records/kinetix/LEVEL.npz) into checkpoints/p3/kinetix_LEVEL/seed0/base (reused where
+     it is there) for the profile's base steps, and exported there in float16;
+  2. its demonstrations, data/demos_teacher/LEVEL: TEACHER_EPISODES of them, replayed from
+     demo_records/teacher/kinetix/LEVEL.npz where that is committed, else recorded and committed;
+  3. every seed: scripts/pipeline.sh on their successful episodes, cloning the teacher's actions
+     (TRAIN_ARGS="--action-key planned_action --successful-only", CKPTS=checkpoints/teacher,
+     RESULTS=results/kinetix_teacher), seed 0 exported in float16 to pretrained/kinetix_LEVEL/seed0;
+     then the level's tables over the seeds.
+
+Environment (defaults in brackets):
+  TEACHER_EPISODES [200]  teacher episodes recorded
+  COMMIT [1]        1: commit the teacher, its record, every checkpoint of seed 0 and every cell as they land
+
+A committed pretrained/kinetix_LEVEL/seed0 that was not trained on the teacher's demonstrations
+stops the script with the git rm that makes way for the new seed 0.
+USAGE
+}
+[[ $# -ge 1 && $1 != -h && $1 != --help ]] || { usage; [[ $# -ge 1 ]]; exit $?; }
+level=$1; shift
+seeds=("${@:-0 1 2}")
+read -ra seeds <<< "${seeds[*]}"
+commit=${COMMIT:-1}
+task=kinetix/$level
+expert_record=demo_records/kinetix/$level.npz
+[[ -f $expert_record ]] || { echo "error: no record $expert_record: LEVEL $level is not a Kinetix level with demonstrations" >&2; exit 2; }
+teacher=pretrained/kinetix_$level/teacher/final.pt
+record=demo_records/teacher/kinetix/$level.npz
+demos=data/demos_teacher/$level
+seed0=pretrained/kinetix_$level/seed0/base/final.pt
+if [[ " ${seeds[*]} " == *" 0 "* && -f $seed0 ]]; then
+    trained_on=$(python -c "import sys; from rapac_rl.policies.checkpoint import read_checkpoint
+print(read_checkpoint(sys.argv[1], kind='base').get('train', {}).get('args', {}).get('demos', 'unknown'))" "$seed0")
+    if [[ $trained_on != "$demos" ]]; then
+        echo "error: $seed0 was trained on $trained_on, not the teacher's demonstrations $demos; to make way for" \
+             "seed 0 on them, keep its base as the teacher and remove the rest first:" \
+             "mkdir -p ${teacher%/*} && git mv $seed0 $teacher && git rm -r pretrained/kinetix_$level/seed0" >&2
+        exit 2
+    fi
+fi
+commit_paths() {  # MESSAGE PATH...: with COMMIT=1, commits the paths alone
+    [[ $commit == 1 ]] || return 0
+    local message=$1; shift
+    ( flock 9
+      if [[ $1 == pretrained/* ]]; then
+          python scripts/artifacts.py > docs/artifacts.md.tmp && mv docs/artifacts.md.tmp docs/artifacts.md
+          set -- "$@" docs/artifacts.md
+      fi
+      git add -- "$@" && { git diff --cached --quiet -- "$@" || git commit -q -m "$message" -- "$@"; }
+    ) 9>"${TMPDIR:-/tmp}/pipeline_commit.lock"
+}
+if [[ ! -f $teacher ]]; then
+    python -m rapac_rl.demos "$task" --out "data/demos_p3/$level" --from-record "$expert_record"
+    python -m rapac_rl.train base --task "$task" --demos "data/demos_p3/$level" --seed 0 \
+        --out "checkpoints/p3/kinetix_$level/seed0/base" --no-progress
+    python -c "import sys; from rapac_rl.export import export_checkpoint; export_checkpoint(sys.argv[1], sys.argv[2], half=True)" \
+        "checkpoints/p3/kinetix_$level/seed0/base/final.pt" "$teacher"
+    commit_paths "$task: the teacher, seed 0's base on the expert's demonstrations (scripts/kinetix_teacher.sh)" "$teacher"
+fi
+if [[ ! -f $record ]]; then
+    python -m rapac_rl.demos "$task" --teacher "$teacher" --episodes "${TEACHER_EPISODES:-200}" --out "$demos" \
+        --save-record "$record"
+    commit_paths "$record: the teacher's demonstrations (scripts/kinetix_teacher.sh)" "$record"
+fi
+common=(COMMIT="$commit" RECORDS=demo_records/teacher DEMOS=data/demos_teacher
+        TRAIN_ARGS="--action-key planned_action --successful-only" CKPTS=checkpoints/teacher RESULTS=results/kinetix_teacher)
+for seed in "${seeds[@]}"; do
+    if [[ $seed == 0 ]]; then
+        env "${common[@]}" HALF=1 PRETRAINED=pretrained scripts/pipeline.sh "$task" 0
+    else
+        env "${common[@]}" PRETRAINED= scripts/pipeline.sh "$task" "$seed"
+    fi
+done
+seed_list=$(IFS=,; echo "${seeds[*]}")
+for table in "" --ablation; do
+    python -m rapac_rl.eval --task "$task" --seeds "$seed_list" --episodes 100 \
+        --checkpoints pretrained,checkpoints/teacher --out results/kinetix_teacher --stored-only $table
+done

@@ -42,18 +42,7 @@ print(read_checkpoint(sys.argv[1], kind='base').get('train', {}).get('args', {})
         exit 2
     fi
 fi
-if [[ -n ${RERECORD:-} ]]; then
-    marker=data/demos_p3/$level.rerecorded
-    if [[ ! -f $marker ]]; then
-        python -m rapac_rl.demos "kinetix/$level" --episodes "$RERECORD" --out "data/demos_p3/$level" --workers 1 \
-            --save-record "$record"
-        if [[ $commit == 1 ]]; then
-            ( flock 9; git add -- "$record" && git commit -q -m "$record: recorded again on the fixed port ($RERECORD episodes)" -- "$record"
-            ) 9>"${TMPDIR:-/tmp}/pipeline_commit.lock"
-        fi
-        touch "$marker"
-    fi
-fi
+if [[ -n ${RERECORD:-} ]]; then COMMIT=$commit scripts/kinetix_rerecord.sh "$level" "$RERECORD"; fi
 common=(COMMIT="$commit" CKPTS=checkpoints/p3 DEMOS=data/demos_p3 RESULTS=results/kinetix_protocol3)
 for seed in "${seeds[@]}"; do
     if [[ $seed == 0 ]]; then

@@ -26,6 +26,8 @@ Steps:
      then the level's tables over the seeds.
 
 Environment (defaults in brackets):
+  RERECORD [none]   N: first record the level's expert demonstrations again on the fixed port
+                    (scripts/kinetix_rerecord.sh LEVEL N), as scripts/kinetix_protocol3.sh does
   TEACHER_EPISODES [200]  teacher episodes recorded
   COMMIT [1]        1: commit the teacher, its record, every checkpoint of seed 0 and every cell as they land
 
@@ -66,6 +68,7 @@ commit_paths() {  # MESSAGE PATH...: with COMMIT=1, commits the paths alone
       git add -- "$@" && { git diff --cached --quiet -- "$@" || git commit -q -m "$message" -- "$@"; }
     ) 9>"${TMPDIR:-/tmp}/pipeline_commit.lock"
 }
+if [[ -n ${RERECORD:-} ]]; then COMMIT=$commit scripts/kinetix_rerecord.sh "$level" "$RERECORD"; fi
 if [[ ! -f $teacher ]]; then
     python -m rapac_rl.demos "$task" --out "data/demos_p3/$level" --from-record "$expert_record"
     python -m rapac_rl.train base --task "$task" --demos "data/demos_p3/$level" --seed 0 \

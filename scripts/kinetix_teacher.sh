@@ -61,7 +61,7 @@ commit_paths() {  # MESSAGE PATH...: with COMMIT=1, commits the paths alone
     [[ $commit == 1 ]] || return 0
     local message=$1; shift
     ( flock 9
-      if [[ $1 == pretrained/* ]]; then
+      if [[ $1 == pretrained/* || $1 == demo_records/* ]]; then  # the artifact list names them
           python scripts/artifacts.py > docs/artifacts.md.tmp && mv docs/artifacts.md.tmp docs/artifacts.md
           set -- "$@" docs/artifacts.md
       fi

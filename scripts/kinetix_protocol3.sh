@@ -17,10 +17,13 @@ Environment (defaults in brackets):
                     episodes, one worker) into demo_records/kinetix/LEVEL.npz, which is committed
                     (for the levels whose old episodes no longer end as recorded, docs/kinetix.md)
   COMMIT [1]        1: commit every checkpoint of seed 0, every cell and a new record as they land
+  DEMOS, CKPTS, RESULTS [data/demos_p3, checkpoints/p3, results/kinetix_protocol3]  the seeds'
+                    demonstrations, checkpoints and cells (scripts/kinetix_teacher.sh sets them;
+                    RECORDS and TRAIN_ARGS pass on to scripts/pipeline.sh)
 
 Seed 0 reuses the committed checkpoints in pretrained/kinetix_LEVEL/seed0; it stops with an error
 if that base was trained for other than the profile's (or BASE_STEPS') steps.
-Each seed is one scripts/pipeline.sh run (DEMOS=data/demos_p3, CKPTS=checkpoints/p3); once every
+Each seed is one scripts/pipeline.sh run (with DEMOS and CKPTS above); once every
 seed is evaluated the level's tables over the seeds are printed, as docs/results/kinetix.md shows.
 USAGE
 }
@@ -43,7 +46,8 @@ print(read_checkpoint(sys.argv[1], kind='base').get('train', {}).get('args', {})
     fi
 fi
 if [[ -n ${RERECORD:-} ]]; then COMMIT=$commit scripts/kinetix_rerecord.sh "$level" "$RERECORD"; fi
-common=(COMMIT="$commit" CKPTS=checkpoints/p3 DEMOS=data/demos_p3 RESULTS=results/kinetix_protocol3)
+ckpts=${CKPTS:-checkpoints/p3} results=${RESULTS:-results/kinetix_protocol3}
+common=(COMMIT="$commit" CKPTS="$ckpts" DEMOS="${DEMOS:-data/demos_p3}" RESULTS="$results")
 for seed in "${seeds[@]}"; do
     if [[ $seed == 0 ]]; then
         env "${common[@]}" HALF=1 PRETRAINED=pretrained scripts/pipeline.sh "kinetix/$level" 0
@@ -54,5 +58,5 @@ done
 seed_list=$(IFS=,; echo "${seeds[*]}")
 for table in "" --ablation; do
     python -m rapac_rl.eval --task "kinetix/$level" --seeds "$seed_list" --episodes 100 \
-        --checkpoints pretrained,checkpoints/p3 --out results/kinetix_protocol3 --stored-only $table
+        --checkpoints "pretrained,$ckpts" --out "$results" --stored-only $table
 done

@@ -20,7 +20,7 @@ Steps:
      it is there) for the profile's base steps, and exported there in float16;
   2. its demonstrations, data/demos_teacher/LEVEL: TEACHER_EPISODES of them, replayed from
      demo_records/teacher/kinetix/LEVEL.npz where that is committed, else recorded and committed;
-  3. every seed: scripts/pipeline.sh on their successful episodes, cloning the teacher's actions
+  3. every seed: scripts/kinetix_protocol3.sh's seeds and tables on their successful episodes, cloning the teacher's actions
      (TRAIN_ARGS="--action-key planned_action --successful-only", CKPTS=checkpoints/teacher,
      RESULTS=results/kinetix_teacher), seed 0 exported in float16 to pretrained/kinetix_LEVEL/seed0;
      then the level's tables over the seeds.
@@ -82,17 +82,7 @@ if [[ ! -f $record ]]; then
         --save-record "$record"
     commit_paths "$record: the teacher's demonstrations (scripts/kinetix_teacher.sh)" "$record"
 fi
-common=(COMMIT="$commit" RECORDS=demo_records/teacher DEMOS=data/demos_teacher
-        TRAIN_ARGS="--action-key planned_action --successful-only" CKPTS=checkpoints/teacher RESULTS=results/kinetix_teacher)
-for seed in "${seeds[@]}"; do
-    if [[ $seed == 0 ]]; then
-        env "${common[@]}" HALF=1 PRETRAINED=pretrained scripts/pipeline.sh "$task" 0
-    else
-        env "${common[@]}" PRETRAINED= scripts/pipeline.sh "$task" "$seed"
-    fi
-done
-seed_list=$(IFS=,; echo "${seeds[*]}")
-for table in "" --ablation; do
-    python -m rapac_rl.eval --task "$task" --seeds "$seed_list" --episodes 100 \
-        --checkpoints pretrained,checkpoints/teacher --out results/kinetix_teacher --stored-only $table
-done
+# the seeds as protocol 3 runs them, on the teacher's demonstrations (its re-record is done above)
+env -u RERECORD COMMIT="$commit" RECORDS=demo_records/teacher DEMOS=data/demos_teacher CKPTS=checkpoints/teacher \
+    RESULTS=results/kinetix_teacher TRAIN_ARGS="--action-key planned_action --successful-only" \
+    scripts/kinetix_protocol3.sh "$level" "${seeds[@]}"

@@ -177,8 +177,7 @@ def record_kinetix(args: argparse.Namespace) -> None:
     if level not in LEVELS:
         raise fail(f"unknown level {level!r}; expected one of {LEVELS}")
     overrides = {k: getattr(args, k) for k in ("samples", "horizon", "iterations") if getattr(args, k)}
-    teacher = teacher_entry(args, level)
-    expert = teacher or {"name": "mppi", "config": expert_config(level, **overrides).to_dict()}
+    expert = teacher_entry(args, level) or {"name": "mppi", "config": expert_config(level, **overrides).to_dict()}
     if (args.replan_every or 1) > 1:  # left out at 1, so that older records' experts still compare equal
         expert["replan_every"] = args.replan_every
     if args.dagger is not None and (args.replan_every or 1) > 1:
@@ -220,7 +219,7 @@ def record_kinetix(args: argparse.Namespace) -> None:
     learner_path = None if learner is None else learner["checkpoint"]
     chunk = args.chunk or DEFAULT_CHUNK
     replan_every = meta["expert"].get("replan_every", 1)
-    teacher = meta["expert"] if meta["expert"].get("name") == "teacher" else None
+    teacher = meta["expert"] if meta["expert"].get("name") == "teacher" else None  # the folder's, also when replaying
     chunks = [todo[i:i + chunk] for i in range(0, len(todo), chunk)]
     bar = progress_bar(episodes, level, initial=len(done))
 

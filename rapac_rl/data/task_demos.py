@@ -134,4 +134,3 @@ def successful_episodes(demos: TensorDict) -> TensorDict:
     if not len(kept):
         raise ValueError(f"none of these demonstrations' {len(ids)} episodes ends in success")
     return demos[torch.isin(episodes, kept)]
-

@@ -32,8 +32,8 @@ from tensordict.nn import TensorDictModuleBase
 from rapac_rl.envs.kinetix import KinetixEnv
 from rapac_rl.policies import ChunkActor
 
-from .episodes import Episode, Planner
-from .teacher import learner_rollout, rollout_records
+from .episodes import Episode, Planner, rollout_records
+from .teacher import learner_rollout
 
 
 class LabellingPolicy:

@@ -108,15 +108,19 @@ def run_episode(env: KinetixEnv, expert: Planner, seed: int, delay: int = 0,
     expert.reset()
     limit = env.max_steps if max_steps is None else min(max_steps, env.max_steps)
     rollout = delayed.rollout(limit, PlannerPolicy(expert, interval, committed))[0]
+    success = bool(rollout["next", "success"][-1])
+    return Episode(success=success, steps=len(rollout), records=rollout_records(rollout) if record else {})
+
+
+def rollout_records(rollout: TensorDictBase) -> dict[str, np.ndarray]:
+    """Per-step records of one copy's executor rollout ``[steps]``: the observation, the executed
+    ``action`` (the env's ``applied_action``), the ``planned_action`` (the executor's
+    ``executed_action``), reward, done and success."""
     nxt = rollout["next"]
-    success = bool(nxt["success"][-1])
-    records = {}
-    if record:
-        records = {"observation": rollout["observation"].numpy(), "action": nxt["applied_action"].numpy(),
-                   "planned_action": nxt["executed_action"].numpy(),
-                   "reward": nxt["reward"][:, 0].numpy().astype(np.float64),
-                   "done": nxt["done"][:, 0].numpy(), "success": nxt["success"][:, 0].numpy()}
-    return Episode(success=success, steps=len(rollout), records=records)
+    return {"observation": rollout["observation"].numpy(), "action": nxt["applied_action"].numpy(),
+            "planned_action": nxt["executed_action"].numpy(),
+            "reward": nxt["reward"][:, 0].numpy().astype(np.float64),
+            "done": nxt["done"][:, 0].numpy(), "success": nxt["success"][:, 0].numpy()}
 
 
-__all__ = ["Episode", "Planner", "PlannerPolicy", "run_episode", "episode_seed"]
+__all__ = ["Episode", "Planner", "PlannerPolicy", "run_episode", "episode_seed", "rollout_records"]

@@ -31,7 +31,7 @@ from rapac_rl.envs.kinetix import KinetixEnv
 from rapac_rl.policies import ChunkActor
 from rapac_rl.transforms import DelayedActionChunk
 
-from .episodes import Episode
+from .episodes import Episode, rollout_records
 
 
 def learner_rollout(env: KinetixEnv, learner, seed: int, execute: int, max_steps: int | None = None,
@@ -60,15 +60,6 @@ def learner_rollout(env: KinetixEnv, learner, seed: int, execute: int, max_steps
     return TransformedEnv(env, executor).rollout(limit, policy or ChunkActor(learner))[0]
 
 
-def rollout_records(rollout: TensorDictBase) -> dict:
-    """Per-step records of a learner's rollout, as :func:`~rapac_rl.experts.run_episode` keeps them."""
-    nxt = rollout["next"]
-    return {"observation": rollout["observation"].numpy(), "action": nxt["applied_action"].numpy(),
-            "planned_action": nxt["executed_action"].numpy(),
-            "reward": nxt["reward"][:, 0].numpy().astype("float64"),
-            "done": nxt["done"][:, 0].numpy(), "success": nxt["success"][:, 0].numpy()}
-
-
 def run_teacher_episode(env: KinetixEnv, teacher, seed: int, execute: int = 1,
                         max_steps: int | None = None) -> Episode:
     """One demonstration episode of ``teacher``: its chunks run delay-free, a new one every ``execute`` steps.
@@ -90,4 +81,4 @@ def run_teacher_episode(env: KinetixEnv, teacher, seed: int, execute: int = 1,
     return Episode(success=bool(rollout["next", "success"][-1]), steps=len(rollout), records=rollout_records(rollout))
 
 
-__all__ = ["learner_rollout", "rollout_records", "run_teacher_episode"]
+__all__ = ["learner_rollout", "run_teacher_episode"]

@@ -21,7 +21,7 @@ Steps:
   2. its demonstrations, data/demos_teacher/LEVEL: TEACHER_EPISODES of them, replayed from
      demo_records/teacher/kinetix/LEVEL.npz where that is committed, else recorded and committed;
   3. every seed: scripts/kinetix_protocol3.sh's seeds and tables on their successful episodes, cloning the teacher's actions
-     (TRAIN_ARGS="--action-key planned_action --successful-only", CKPTS=checkpoints/teacher,
+     for STUDENT_STEPS (TRAIN_ARGS="--action-key planned_action --successful-only", CKPTS=checkpoints/teacher,
      RESULTS=results/kinetix_teacher), seed 0 exported in float16 to pretrained/kinetix_LEVEL/seed0;
      then the level's tables over the seeds.
 
@@ -29,6 +29,8 @@ Environment (defaults in brackets):
   RERECORD [none]   N: first record the level's expert demonstrations again on the fixed port
                     (scripts/kinetix_rerecord.sh LEVEL N), as scripts/kinetix_protocol3.sh does
   TEACHER_EPISODES [200]  teacher episodes recorded
+  STUDENT_STEPS [8000]  optimizer steps of every seed's base (the student) on the teacher's
+                    episodes (grasp_easy's seed 0 was trained for 32000: run it with STUDENT_STEPS=32000)
   COMMIT [1]        1: commit the teacher, its record, every checkpoint of seed 0 and every cell as they land
 
 A committed pretrained/kinetix_LEVEL/seed0 that was not trained on the teacher's demonstrations
@@ -83,6 +85,6 @@ if [[ ! -f $record ]]; then
     commit_paths "$record: the teacher's demonstrations (scripts/kinetix_teacher.sh)" "$record"
 fi
 # the seeds as protocol 3 runs them, on the teacher's demonstrations (its re-record is done above)
-env -u RERECORD COMMIT="$commit" RECORDS=demo_records/teacher DEMOS=data/demos_teacher CKPTS=checkpoints/teacher \
+env -u RERECORD COMMIT="$commit" BASE_STEPS="${STUDENT_STEPS:-8000}" RECORDS=demo_records/teacher DEMOS=data/demos_teacher CKPTS=checkpoints/teacher \
     RESULTS=results/kinetix_teacher TRAIN_ARGS="--action-key planned_action --successful-only" \
     scripts/kinetix_protocol3.sh "$level" "${seeds[@]}"

@@ -7,6 +7,7 @@ import os
 import subprocess
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 
@@ -100,3 +101,36 @@ def test_kinetix_teacher_helps_and_refuses_a_seed0_not_trained_on_the_teachers_d
     assert refused.returncode == 2
     assert "was trained on data/demos_p3/catapult, not the teacher's demonstrations" in refused.stderr
     assert "git mv pretrained/kinetix_catapult/seed0/base/final.pt pretrained/kinetix_catapult/teacher/final.pt" in refused.stderr
+
+
+def test_kinetix_teacher_rounds_helps_and_refuses_bad_rounds_and_a_missing_teacher(tmp_path):
+    script = str(ROOT / "scripts" / "kinetix_teacher_rounds.sh")
+    shown = subprocess.run([script, "--help"], capture_output=True, text=True, timeout=60)
+    assert shown.returncode == 0 and "EPISODES [500]" in shown.stdout
+    refused = subprocess.run([script, "catapult", "two"], cwd=tmp_path, capture_output=True, text=True, timeout=60)
+    assert refused.returncode == 2 and "ROUNDS must be a positive integer, not two" in refused.stderr
+    refused = subprocess.run([script, "catapult"], cwd=tmp_path, capture_output=True, text=True, timeout=60)
+    assert refused.returncode == 2 and "no teacher pretrained/kinetix_catapult/teacher/final.pt" in refused.stderr
+
+
+@pytest.mark.slow
+def test_kinetix_teacher_rounds_make_each_student_the_next_teacher(tmp_path):
+    demos.main(["kinetix/cartpole_thrust", "--chunk", "1", "--samples", "8", "--horizon", "8",
+                "--episodes", "2", "--out", str(tmp_path / "expert")])
+    teacher = tmp_path / "pretrained" / "kinetix_cartpole_thrust" / "teacher"
+    subprocess.run(["python", "-m", "rapac_rl.train", "base", "--task", "kinetix/cartpole_thrust", "--demos",
+                    str(tmp_path / "expert"), "--steps", "2", "--out", str(teacher), "--no-progress"],
+                   cwd=tmp_path, check=True, capture_output=True, timeout=300,
+                   env={**os.environ, "PYTHONPATH": str(ROOT)})
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "EPISODES": "2", "STEPS": "2", "EVAL_EPISODES": "2", "COMMIT": "0"}
+    done = subprocess.run([str(ROOT / "scripts" / "kinetix_teacher_rounds.sh"), "cartpole_thrust", "2"],
+                          cwd=tmp_path, env=env, capture_output=True, text=True, timeout=900)
+    assert done.returncode == 0, done.stderr[-2000:]
+    results = tmp_path / "results" / "kinetix_teacher_rounds" / "cartpole_thrust"
+    second = dict(np.load(results / "round2.npz"))
+    assert json.loads(str(second["metadata"]))["expert"]["checkpoint"] == \
+        "pretrained/levers/teacher_rounds/cartpole_thrust_round1/kinetix_cartpole_thrust/seed0/base/final.pt"
+    for round_ in (1, 2):
+        for kind, noise_scale in (("student", 1.0), ("teacher", 0.0)):
+            (cell,) = json.loads((results / f"round{round_}_{kind}" / "results.json").read_text())
+            assert (cell["episodes"], cell["noise_scale"]) == (2, noise_scale)

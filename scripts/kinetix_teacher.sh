@@ -29,6 +29,7 @@ Environment (defaults in brackets):
   RERECORD [none]   N: first record the level's expert demonstrations again on the fixed port
                     (scripts/kinetix_rerecord.sh LEVEL N), as scripts/kinetix_protocol3.sh does
   TEACHER_EPISODES [200]  teacher episodes recorded
+  SIZE [base_size]  the teacher's and the students' size (cpu, medium or paper; the profile's by default)
   STUDENT_STEPS [8000]  optimizer steps of every seed's base (the student) on the teacher's
                     episodes (grasp_easy's seed 0 was trained for 32000: run it with STUDENT_STEPS=32000)
   COMMIT [1]        1: commit the teacher, its record, every checkpoint of seed 0 and every cell as they land
@@ -74,7 +75,7 @@ if [[ -n ${RERECORD:-} ]]; then COMMIT=$commit scripts/kinetix_rerecord.sh "$lev
 if [[ ! -f $teacher ]]; then
     python -m rapac_rl.demos "$task" --out "data/demos_p3/$level" --from-record "$expert_record"
     python -m rapac_rl.train base --task "$task" --demos "data/demos_p3/$level" --seed 0 \
-        --out "checkpoints/p3/kinetix_$level/seed0/base" --no-progress
+        --out "checkpoints/p3/kinetix_$level/seed0/base" --no-progress ${SIZE:+--size "$SIZE"}
     python -c "import sys; from rapac_rl.export import export_checkpoint; export_checkpoint(sys.argv[1], sys.argv[2], half=True)" \
         "checkpoints/p3/kinetix_$level/seed0/base/final.pt" "$teacher"
     commit_paths "$task: the teacher, seed 0's base on the expert's demonstrations (scripts/kinetix_teacher.sh)" "$teacher"

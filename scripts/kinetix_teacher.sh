@@ -30,8 +30,9 @@ Environment (defaults in brackets):
                     (scripts/kinetix_rerecord.sh LEVEL N), as scripts/kinetix_protocol3.sh does
   TEACHER_EPISODES [200]  teacher episodes recorded
   SIZE [base_size]  the teacher's and the students' size (cpu, medium or paper; the profile's by default)
-  STUDENT_STEPS [8000]  optimizer steps of every seed's base (the student) on the teacher's
-                    episodes (grasp_easy's seed 0 was trained for 32000: run it with STUDENT_STEPS=32000)
+  STUDENT_STEPS [base.steps]  optimizer steps of every seed's base (the student) on the teacher's
+                    episodes (the profile's, as the teacher's; catcher_v3's and hard_lunar_lander's
+                    8000-step students fell short of their teachers)
   COMMIT [1]        1: commit the teacher, its record, every checkpoint of seed 0 and every cell as they land
 
 A committed pretrained/kinetix_LEVEL/seed0 that was not trained on the teacher's demonstrations
@@ -86,6 +87,6 @@ if [[ ! -f $record ]]; then
     commit_paths "$record: the teacher's demonstrations (scripts/kinetix_teacher.sh)" "$record"
 fi
 # the seeds as protocol 3 runs them, on the teacher's demonstrations (its re-record is done above)
-env -u RERECORD COMMIT="$commit" BASE_STEPS="${STUDENT_STEPS:-8000}" RECORDS=demo_records/teacher DEMOS=data/demos_teacher CKPTS=checkpoints/teacher \
+env -u RERECORD ${STUDENT_STEPS:+BASE_STEPS="$STUDENT_STEPS"} COMMIT="$commit" RECORDS=demo_records/teacher DEMOS=data/demos_teacher CKPTS=checkpoints/teacher \
     RESULTS=results/kinetix_teacher TRAIN_ARGS="--action-key planned_action --successful-only" \
     scripts/kinetix_protocol3.sh "$level" "${seeds[@]}"

@@ -120,6 +120,11 @@ def test_mismatched_resume_and_demos_are_refused(tmp_path):
     with pytest.raises(SystemExit) as refused:
         main(["rapac", *common(demos, tmp_path / "rapac", 2)])  # no --base
     assert refused.value.code == 2
+    assert main(["base", *common(demos, tmp_path / "longer", 3)]) == 0
+    for method in ("rapac", "a2c2"):
+        assert main([method, *common(demos, tmp_path / method, 2, "--base", str(tmp_path / "base" / "final.pt"))]) == 0
+        with pytest.raises(SystemExit, match=f"was trained on the base {tmp_path / 'base' / 'final.pt'}"):
+            main([method, *common(demos, tmp_path / method, 4, "--base", str(tmp_path / "longer" / "final.pt"))])
 
 
 def test_the_medium_mixer_trains_and_a_size_its_policy_lacks_is_refused(tmp_path, capsys):

@@ -320,6 +320,9 @@ def run(config: TrainConfig) -> None:
         saved = read_checkpoint(latest, kind=training.kind, task=config.task)
         if saved["spec"] != job.spec:
             raise fail(f"{latest} was trained with {saved['spec']}, not {job.spec}; use another --out to start afresh")
+        if job.base is not None and saved["base"]["hash"] != read_checkpoint(job.base, kind="base")["hash"]:
+            raise fail(f"{latest} was trained on the base {saved['base']['path']} (sha256 "
+                       f"{saved['base']['hash'][:16]}...), not on --base {job.base}; use another --out to start afresh")
         if ("ema" in saved["train"]) != (ema is not None):
             raise fail(f"{latest} was trained {'with' if 'ema' in saved['train'] else 'without'} --ema; "
                        "resume it the same way or use another --out")

@@ -22,7 +22,8 @@ round's teacher).
 
 Environment (defaults in brackets):
   EPISODES [500]  teacher episodes recorded per round
-  STEPS [8000]    the student's optimizer steps (on the successful episodes, cloning planned_action)
+  STEPS [base.steps]  the student's optimizer steps (on the successful episodes, cloning planned_action);
+                  a committed student trained for other steps stops the script
   EVAL_EPISODES [100]  episodes per cell
   COMMIT [1]      1: commit every record, student and cell as it lands
 USAGE
@@ -51,6 +52,7 @@ evaluate() {  # CHECKPOINTS OUT FLAGS...: the student's delay-free Naive cell
         --checkpoints "$checkpoints" --out "$out" "$@"
     commit_paths "$out: $task teacher rounds (scripts/kinetix_teacher_rounds.sh)" "$out"
 }
+steps=${STEPS:-$(python -m rapac_rl.cli.profile "$task" base.steps)}
 mkdir -p "$results"
 for ((round = 1; round <= rounds; round++)); do
     record=$results/round$round.npz demos=data/teacher_rounds/$level/round$round
@@ -63,10 +65,15 @@ for ((round = 1; round <= rounds; round++)); do
     elif [[ ! -d $demos ]]; then
         python -m rapac_rl.demos "$task" --out "$demos" --from-record "$record"
     fi
-    if [[ ! -f $student ]]; then
+    if [[ -f $student ]]; then
+        trained=$(python -c "import sys; from rapac_rl.policies.checkpoint import read_checkpoint
+print(read_checkpoint(sys.argv[1], kind='base')['train']['args']['steps'])" "$student")
+        [[ $trained == "$steps" ]] || { echo "error: $student was trained for $trained steps, not STEPS=$steps;" \
+            "rerun with STEPS=$trained, or remove it (git rm -r $student_root) to train it again" >&2; exit 2; }
+    else
         out=checkpoints/teacher_rounds/${level}_round$round/base
         python -m rapac_rl.train base --task "$task" --demos "$demos" --action-key planned_action --successful-only \
-            --seed 0 --steps "${STEPS:-8000}" --out "$out" --no-progress
+            --seed 0 --steps "$steps" --out "$out" --no-progress
         python -c "import sys; from rapac_rl.export import export_checkpoint; export_checkpoint(sys.argv[1], sys.argv[2], half=True)" \
             "$out/final.pt" "$student"
         commit_paths "$task: round $round's student (scripts/kinetix_teacher_rounds.sh)" "$student"

@@ -24,6 +24,7 @@ Environment (defaults in brackets):
   EPISODES [500]  teacher episodes recorded per round
   STEPS [base.steps]  the student's optimizer steps (on the successful episodes, cloning planned_action);
                   a committed student trained for other steps stops the script
+  SUCCESSFUL_ONLY [1]  1: train each student on its teacher's successful episodes; 0: on all of them
   EVAL_EPISODES [100]  episodes per cell
   COMMIT [1]      1: commit every record, student and cell as it lands
 USAGE
@@ -72,8 +73,8 @@ print(read_checkpoint(sys.argv[1], kind='base')['train']['args']['steps'])" "$st
             "rerun with STEPS=$trained, or remove it (git rm -r $student_root) to train it again" >&2; exit 2; }
     else
         out=checkpoints/teacher_rounds/${level}_round$round/base
-        python -m rapac_rl.train base --task "$task" --demos "$demos" --action-key planned_action --successful-only \
-            --seed 0 --steps "$steps" --out "$out" --no-progress
+        python -m rapac_rl.train base --task "$task" --demos "$demos" --action-key planned_action \
+            $([[ ${SUCCESSFUL_ONLY:-1} == 1 ]] && echo --successful-only) --seed 0 --steps "$steps" --out "$out" --no-progress
         python -c "import sys; from rapac_rl.export import export_checkpoint; export_checkpoint(sys.argv[1], sys.argv[2], half=True)" \
             "$out/final.pt" "$student"
         commit_paths "$task: round $round's student (scripts/kinetix_teacher_rounds.sh)" "$student"

@@ -122,7 +122,8 @@ def test_kinetix_teacher_rounds_make_each_student_the_next_teacher(tmp_path):
                     str(tmp_path / "expert"), "--steps", "2", "--out", str(teacher), "--no-progress"],
                    cwd=tmp_path, check=True, capture_output=True, timeout=300,
                    env={**os.environ, "PYTHONPATH": str(ROOT)})
-    env = {**os.environ, "PYTHONPATH": str(ROOT), "EPISODES": "2", "STEPS": "2", "EVAL_EPISODES": "2", "COMMIT": "0"}
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "EPISODES": "2", "STEPS": "2", "EVAL_EPISODES": "2", "COMMIT": "0",
+           "SUCCESSFUL_ONLY": "0"}
     done = subprocess.run([str(ROOT / "scripts" / "kinetix_teacher_rounds.sh"), "cartpole_thrust", "2"],
                           cwd=tmp_path, env=env, capture_output=True, text=True, timeout=900)
     assert done.returncode == 0, done.stderr[-2000:]

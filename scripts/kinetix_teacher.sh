@@ -31,8 +31,8 @@ Environment (defaults in brackets):
   TEACHER_EPISODES [200]  teacher episodes recorded
   SIZE [base_size]  the teacher's and the students' size (cpu, medium or paper; the profile's by default)
   STUDENT_STEPS [base.steps]  optimizer steps of every seed's base (the student) on the teacher's
-                    episodes (the profile's, as the teacher's; catcher_v3's and hard_lunar_lander's
-                    8000-step students fell short of their teachers)
+                    episodes (the profile's, as the teacher's; hard_lunar_lander's 8000-step
+                    student lost most of its teacher's success)
   COMMIT [1]        1: commit the teacher, its record, every checkpoint of seed 0 and every cell as they land
 
 A committed pretrained/kinetix_LEVEL/seed0 that was not trained on the teacher's demonstrations

@@ -61,17 +61,7 @@ print(read_checkpoint(sys.argv[1], kind='base').get('train', {}).get('args', {})
         exit 2
     fi
 fi
-commit_paths() {  # MESSAGE PATH...: with COMMIT=1, commits the paths alone
-    [[ $commit == 1 ]] || return 0
-    local message=$1; shift
-    ( flock 9
-      if [[ $1 == pretrained/* || $1 == demo_records/* ]]; then  # the artifact list names them
-          python scripts/artifacts.py > docs/artifacts.md.tmp && mv docs/artifacts.md.tmp docs/artifacts.md
-          set -- "$@" docs/artifacts.md
-      fi
-      git add -- "$@" && { git diff --cached --quiet -- "$@" || git commit -q -m "$message" -- "$@"; }
-    ) 9>"${TMPDIR:-/tmp}/pipeline_commit.lock"
-}
+source "$(dirname "$0")/commit_paths.sh"
 if [[ -n ${RERECORD:-} ]]; then COMMIT=$commit scripts/kinetix_rerecord.sh "$level" "$RERECORD"; fi
 if [[ ! -f $teacher ]]; then
     python -m rapac_rl.demos "$task" --out "data/demos_p3/$level" --from-record "$expert_record"

@@ -36,17 +36,7 @@ task=kinetix/$level
 teacher=pretrained/kinetix_$level/teacher/final.pt
 [[ -f $teacher ]] || { echo "error: no teacher $teacher: train it first (scripts/kinetix_teacher.sh $level)" >&2; exit 2; }
 results=results/kinetix_teacher_rounds/$level
-commit_paths() {  # MESSAGE PATH...: with COMMIT=1, commits the paths alone
-    [[ ${COMMIT:-1} == 1 ]] || return 0
-    local message=$1; shift
-    ( flock 9
-      if [[ $1 == pretrained/* ]]; then
-          python scripts/artifacts.py > docs/artifacts.md.tmp && mv docs/artifacts.md.tmp docs/artifacts.md
-          set -- "$@" docs/artifacts.md
-      fi
-      git add -- "$@" && { git diff --cached --quiet -- "$@" || git commit -q -m "$message" -- "$@"; }
-    ) 9>"${TMPDIR:-/tmp}/pipeline_commit.lock"
-}
+source "$(dirname "$0")/commit_paths.sh"
 evaluate() {  # CHECKPOINTS OUT FLAGS...: the student's delay-free Naive cell
     local checkpoints=$1 out=$2; shift 2
     python -m rapac_rl.eval --task "$task" --methods naive --delays 0 --seeds 0 --episodes "${EVAL_EPISODES:-100}" \

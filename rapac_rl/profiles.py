@@ -11,8 +11,8 @@ Examples:
     (16, 8, 7, 7, 'dit')
     >>> profile("kinetix/catapult").base.lr, profile("robomimic/transport").sweep.base_bar_for("robomimic/transport")
     (0.0003, 0.6)
-    >>> KINETIX.base_size_for("kinetix/mjc_walker"), KINETIX.base_size_for("kinetix/catapult")
-    ('paper', 'cpu')
+    >>> KINETIX.demonstrator_for("kinetix/mjc_walker"), KINETIX.demonstrator_for("kinetix/catapult")
+    ('teacher', 'expert')
 """
 
 from __future__ import annotations
@@ -109,9 +109,18 @@ class TaskProfile:
     sweep: Sweep | None = None
     """None: ``scripts/pipeline.sh`` does not run the family."""
 
+    demonstrator: tuple[tuple[str, str], ...] = ()
+    """Per task, whose episodes its bases clone where not the expert's: ``"teacher"``, a base cloned
+    from the expert and sampled from zero noise (``scripts/kinetix_teacher.sh``; ``"expert"``:
+    ``scripts/kinetix_protocol3.sh``). ``scripts/kinetix_recipe.sh`` runs a level by it."""
+
     def base_size_for(self, task: str) -> str:
         """The model size of ``task``'s base."""
         return dict(self.base_size).get(task, "cpu")
+
+    def demonstrator_for(self, task: str) -> str:
+        """``"teacher"`` or ``"expert"``: whose episodes ``task``'s bases clone."""
+        return dict(self.demonstrator).get(task, "expert")
 
 
 _FLOW_BASE = Recipe(steps=8000, batch_size=256, lr=3e-4, weight_decay=1e-4, warmup_steps=0, lr_schedule="constant",
@@ -130,9 +139,12 @@ KINETIX = TaskProfile(
     pathway=Recipe(steps=6000, batch_size=256, lr=3e-4, weight_decay=1e-4, warmup_steps=0, lr_schedule="constant",
                    ema=False),
     ablation=_LEARNED_ABLATION,
-    # the cpu size keeps a fifth of the expert's success at noise scale 1, the paper's 0.59 (docs/results/kinetix.md,
-    # "On the corrected port")
-    base_size=(("kinetix/mjc_walker", "paper"),),
+    # the levels whose teacher-cloned base is the better one at N(0, I): grasp_easy 0.97 against 0.70, catcher_v3
+    # 0.58 against 0.47, mjc_walker 0.68 (cpu size) against 0.37, car_launch 0.75 against 0.16; on
+    # catapult the expert-cloned base is (0.67 against 0.54), and mjc_half_cheetah's teacher fails
+    # (docs/results/kinetix.md, "Teacher demonstrations")
+    demonstrator=tuple((f"kinetix/{level}", "teacher") for level in ("grasp_easy", "catcher_v3", "mjc_walker",
+                                                                     "car_launch")),
     demos=DemoSource(root="data/demos", suffix="", episodes=500, expert_workers=1, replay_workers=1),
     sweep=Sweep(episodes=100, num_envs=25, workers=1, export_to=""),
 )
@@ -175,7 +187,7 @@ def profile(task: str) -> TaskProfile:
 def profile_field(task: str, name: str) -> object:
     """A field of ``task``'s profile by its dotted name (``"base.lr"``, ``"sweep.episodes"``);
     the per-task fields are the task's own value: ``"sweep.base_bar"`` its bar (None where it has
-    none), ``"base_size"`` its base's size."""
+    none), ``"base_size"`` its base's size, ``"demonstrator"`` whose episodes its bases clone."""
     value: object = profile(task)
     parts = name.split(".")
     for depth, part in enumerate(parts):
@@ -184,7 +196,8 @@ def profile_field(task: str, name: str) -> object:
         if part not in {f.name for f in fields(value)}:
             raise ValueError(f"no profile field {name!r}; fields: {', '.join(field_names())}")
         value = getattr(value, part)
-    per_task = {"sweep.base_bar": lambda p: p.sweep.base_bar_for(task), "base_size": lambda p: p.base_size_for(task)}
+    per_task = {"sweep.base_bar": lambda p: p.sweep.base_bar_for(task), "base_size": lambda p: p.base_size_for(task),
+               "demonstrator": lambda p: p.demonstrator_for(task)}
     return per_task[name](profile(task)) if name in per_task else value
 
 

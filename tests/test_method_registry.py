@@ -205,8 +205,12 @@ def test_pipeline_keeps_its_environment_overrides(tmp_path):
     assert not any("--ablation" in c for c in evaluated) and any(c[0] == "-" and c[3] == "0.5" for c in commands)
 
 
-def test_a_task_profile_base_size_reaches_train_and_the_pipeline(tmp_path):
+def test_a_task_profile_base_size_reaches_train_and_the_pipeline(tmp_path, monkeypatch):
+    from rapac_rl.profiles import KINETIX, PROFILES
+
     walker = ("--task", "kinetix/mjc_walker")
+    assert resolved("base", *walker).size == "cpu"  # the teacher recipe's size (rapac_rl/profiles.py)
+    monkeypatch.setitem(PROFILES, "kinetix", replace(KINETIX, base_size=(("kinetix/mjc_walker", "paper"),)))
     assert resolved("base", *walker).size == "paper" and resolved("base", *walker, "--size", "cpu").size == "cpu"
     assert resolved("base", "--task", LEARNED).size == "cpu"
 
@@ -216,7 +220,7 @@ def test_a_task_profile_base_size_reaches_train_and_the_pipeline(tmp_path):
                     if c[:3] == ["-m", "rapac_rl.train", "base"])
         return base[base.index("--size") + 1]
 
-    assert (base_size("profile"), base_size("override", SIZE="medium")) == ("paper", "medium")
+    assert (base_size("profile"), base_size("override", SIZE="medium")) == ("cpu", "medium")
 
 
 @pytest.fixture

@@ -198,6 +198,8 @@ def main(argv: list[str] | None = None) -> int:
         levels[task] = summarize_level(records)
         notes += [f"{level} ({folder}): {note}" for note in level_notes]
     print(format_headline(levels, recipes, args.rapac))
+    if notes:
+        print()
     for note in notes:
         print(f"note: {note}")
     return 0

@@ -115,7 +115,10 @@ def test_train_defaults_are_what_the_pipeline_passed_before_the_profiles():
     assert resolved("a2c2", *kinetix, *base) == resolved("a2c2", *kinetix, *base, "--steps", "6000",
                                                          "--noise-scale", "1")
     flow = resolved("rapac", *kinetix, *base)
-    assert (flow.lr, flow.batch_size, flow.ema, flow.max_delay, flow.noise_scale) == (3e-4, 256, False, 4, None)
+    assert (flow.lr, flow.batch_size, flow.ema, flow.max_delay, flow.noise_scale, flow.min_delay) == \
+        (3e-4, 256, False, 4, None, 0)
+    assert resolved("rapac", *kinetix, *base, "--min-delay", "4").min_delay == 4
+    assert resolved("base", *kinetix).min_delay is None
 
 
 def test_train_refuses_flags_its_training_does_not_read(capsys):
@@ -125,7 +128,11 @@ def test_train_refuses_flags_its_training_does_not_read(capsys):
                           (["rapac-lora", "--base", "b", "--variant", "full"],
                            "--variant full does not apply to rapac-lora training; train rapac"),
                           (["base", "--max-delay", "3"], "--max-delay applies to rapac, rapac-lora, rapac-target"),
-                          (["base", "--noise-scale", "1"], "--noise-scale applies to a2c2 training")):
+                          (["base", "--noise-scale", "1"], "--noise-scale applies to a2c2 training"),
+                          (["base", "--min-delay", "1"], "--min-delay applies to rapac, rapac-lora"),
+                          (["rapac", "--base", "b", "--min-delay", "5"], "--min-delay 5 is above --max-delay 4"),
+                          (["rapac-lora", "--base", "b", "--min-delay", "2"],
+                           "--min-delay 2: rapac-lora trains on request-aligned targets, which have no delay")):
         with pytest.raises(SystemExit) as refused:
             main([*argv, "--task", LEARNED, "--demos", "d", "--out", "o"])
         assert refused.value.code == 2 and message in capsys.readouterr().err

@@ -65,3 +65,22 @@ def test_delay_free_samples_and_normalization():
     batch = sample_buffer(demos, 3, 0, 16, norm, norm).sample()
     assert batch["pending", "actions"].shape == (16, 0, 1) and torch.all(batch["pending", "delay"] == 0)
     assert batch["target", "actions"].min() >= -1 and batch["target", "actions"].max() <= 1
+
+
+def test_a_smallest_delay_narrows_the_delays_drawn_and_keeps_the_samples_right():
+    identity = Normalizer(1)
+    batch = sample_buffer(numbered_demos(), 3, 2, 256, identity, identity, torch.Generator().manual_seed(0),
+                          min_delay=2).sample()
+    delay = batch["pending", "delay"].squeeze(-1)
+    assert set(delay.tolist()) == {2}
+    t = batch["observation"].squeeze(-1).long() % 100
+    assert torch.equal(batch["pending", "actions"][:, 0, 0] % 100, t.float())  # a_t is the first pending action
+    both = sample_buffer(numbered_demos(), 3, 2, 256, identity, identity, torch.Generator().manual_seed(0),
+                         min_delay=1).sample()
+    assert set(both["pending", "delay"].squeeze(-1).tolist()) == {1, 2}
+    try:
+        sample_buffer(numbered_demos(), 3, 2, 4, identity, identity, min_delay=3)
+    except ValueError as error:
+        assert str(error) == "min_delay=3 must be in 0..max_delay=2"
+    else:
+        raise AssertionError("a min_delay above max_delay was accepted")

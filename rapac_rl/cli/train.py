@@ -85,6 +85,8 @@ class TrainConfig(Recipe):
     """Base: encode the observation's quaternions sign-free (RoboMimic's layout says where they are)."""
     horizon: int
     max_delay: int
+    min_delay: int | None
+    """RAPAC: the smallest delay of its training samples, drawn uniformly in ``min_delay..max_delay``."""
     seed: int
     save_every: int
     save_minutes: float
@@ -159,6 +161,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "as rotation-matrix columns, the same for q and -q (default: the task family's)")
     parser.add_argument("--horizon", type=int, help="base: chunk length H (default: the task family's)")
     parser.add_argument("--max-delay", type=int, help="rapac: d_max (default: the task family's)")
+    parser.add_argument("--min-delay", type=non_negative_int,
+                        help="rapac (response-aligned variants): the smallest delay its training samples draw, "
+                        "uniformly up to --max-delay; a delay-distribution ablation (default: 0)")
     parser.add_argument("--ema", action=argparse.BooleanOptionalAction,
                         help="keep an EMA of the trained weights and save it (default: the task family's)")
     parser.add_argument("--steps", type=int, help="optimizer steps in all (default: the task family's)")
@@ -221,7 +226,7 @@ def resolve_config(args: argparse.Namespace) -> TrainConfig:
     family = profile(args.task)
     recipe = family.pathway if training.needs_base else family.base
     defaults = {"policy": family.base_policy, "size": family.base_size_for(args.task), "horizon": family.horizon,
-                "max_delay": family.max_delay,
+                "max_delay": family.max_delay, "min_delay": 0 if "min_delay" in training.options else None,
                 **{f.name: getattr(recipe, f.name) for f in fields(recipe)},
                 "noise_scale": family.noise_scale if "noise_scale" in training.options else None,
                 "quaternion_features": family.quaternion_features if "quaternion_features" in training.options else None}
@@ -234,6 +239,12 @@ def resolve_config(args: argparse.Namespace) -> TrainConfig:
         if resolved["size"] not in sizes:
             raise ValueError(f"--size {resolved['size']} does not exist for --policy {resolved['policy']}; "
                              f"known: {', '.join(sorted(sizes))}")
+    if resolved["min_delay"]:
+        if training.fixed.get("variant") == "lora":
+            raise ValueError(f"--min-delay {resolved['min_delay']}: {name} trains on request-aligned targets, "
+                             "which have no delay")
+        if resolved["min_delay"] > resolved["max_delay"]:
+            raise ValueError(f"--min-delay {resolved['min_delay']} is above --max-delay {resolved['max_delay']}")
     return TrainConfig(method=name, variant=training.fixed.get("variant"), **resolved)
 
 

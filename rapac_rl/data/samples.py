@@ -4,7 +4,7 @@ A torchrl replay buffer holds the demonstrations, each episode followed by copie
 last step flagged as padding; a :class:`~torchrl.data.SliceSampler` draws windows of
 ``max_delay + H`` steps that start at real steps (uniform over episodes, then over their
 steps), and the :class:`DelayConditionedSamples` transform turns each window and a delay
-``d`` drawn uniformly from ``0..max_delay`` into
+``d`` drawn uniformly from ``min_delay..max_delay`` (``0..max_delay`` by default) into
 
 - ``"observation"`` ``[B, O]``: the normalized observation at the window's start ``t``
   (``[B, To, O]``: ``o_{t-To+1} .. o_t`` for a policy with an observation history of
@@ -104,7 +104,7 @@ class DelayConditionedSamples(Transform):
 
     Reads the flat ``[B * (max_delay + H)]`` batch a :class:`~torchrl.data.SliceSampler`
     returns (keys ``observation``, ``action``, ``is_pad``), draws ``d`` uniformly in
-    ``0..max_delay`` per window, and returns a ``[B]`` tensordict with the keys listed in
+    ``min_delay..max_delay`` per window, and returns a ``[B]`` tensordict with the keys listed in
     :mod:`rapac_rl.data.samples`. Actions (pending ones after normalization, so empty slots
     are exactly 0) and observations are normalized with the base policy's normalizers.
 
@@ -113,6 +113,7 @@ class DelayConditionedSamples(Transform):
         max_delay: pending slots and largest delay drawn.
         obs_norm, action_norm: the base policy's normalizers.
         generator: draws the delays.
+        min_delay: the smallest delay drawn.
     """
 
     def __init__(
@@ -122,9 +123,12 @@ class DelayConditionedSamples(Transform):
         obs_norm: Normalizer,
         action_norm: Normalizer,
         generator: torch.Generator | None = None,
+        min_delay: int = 0,
     ):
         super().__init__(in_keys=["observation", "action", "is_pad"], out_keys=[])
-        self.horizon, self.max_delay = int(horizon), int(max_delay)
+        if not 0 <= min_delay <= max_delay:
+            raise ValueError(f"min_delay={min_delay} must be in 0..max_delay={max_delay}")
+        self.horizon, self.max_delay, self.min_delay = int(horizon), int(max_delay), int(min_delay)
         self.obs_norm, self.action_norm, self.generator = obs_norm, action_norm, generator
 
     @property
@@ -134,7 +138,7 @@ class DelayConditionedSamples(Transform):
     @torch.no_grad()
     def forward(self, tensordict: TensorDictBase) -> TensorDict:
         batch = tensordict.reshape(-1, self.window)
-        delay = torch.randint(self.max_delay + 1, batch.shape[:1], generator=self.generator)
+        delay = torch.randint(self.min_delay, self.max_delay + 1, batch.shape[:1], generator=self.generator)
         actions = self.action_norm.normalize(batch.get("action"))
         out = delay_conditioned(actions, batch.get("is_pad"), delay, self.horizon, self.max_delay)
         return TensorDict(
@@ -156,6 +160,7 @@ def sample_buffer(
     action_norm: Normalizer,
     generator: torch.Generator | None = None,
     obs_horizon: int = 1,
+    min_delay: int = 0,
 ) -> ReplayBuffer:
     """A replay buffer whose ``sample()`` returns ``batch_size`` delay-conditioned samples.
 
@@ -168,6 +173,7 @@ def sample_buffer(
         generator: seeds the slices and the delays.
         obs_horizon: observation frames per sample; above 1 each step's observation is
             replaced by its history (:func:`history_index`) before the buffer is filled.
+        min_delay: the smallest delay drawn (a delay-distribution ablation; default 0).
 
     Examples:
         >>> import torch
@@ -190,7 +196,7 @@ def sample_buffer(
         sampler=SliceSampler(slice_len=window, traj_key="episode", strict_length=True,
                              cache_values=True, truncated_key=None),
         batch_size=batch_size * window,
-        transform=DelayConditionedSamples(horizon, max_delay, obs_norm, action_norm, generator),
+        transform=DelayConditionedSamples(horizon, max_delay, obs_norm, action_norm, generator, min_delay),
         generator=generator,
     )
     rb.extend(padded)

@@ -29,7 +29,8 @@ if TYPE_CHECKING:
 
 
 def rapac_job(config: TrainConfig, demos, generator) -> Job:
-    """The pathway of ``config.variant`` for delays up to ``config.max_delay`` on the frozen ``config.base``."""
+    """The pathway of ``config.variant`` for delays ``config.min_delay..config.max_delay`` on the frozen
+    ``config.base``."""
     from rapac_rl.data.samples import sample_buffer
     from rapac_rl.policies import RAPACActor, RAPACConfig
 
@@ -40,7 +41,8 @@ def rapac_job(config: TrainConfig, demos, generator) -> Job:
           f"(LoRA {report['lora']:,} + encoder {report['encoder']:,}) = {report['trainable_share']:.2%} "
           f"of the frozen base's {report['base']:,} (LoRA alone {report['lora_share']:.2%})")
     buffer = sample_buffer(demos, policy.config.horizon, actor.config.train_max_delay, config.batch_size,
-                           policy.obs_norm, policy.action_norm, generator, obs_horizon=policy.obs_horizon)
+                           policy.obs_norm, policy.action_norm, generator, obs_horizon=policy.obs_horizon,
+                           min_delay=config.min_delay)
     return Job(actor, actor.trainable_parameters(), buffer, lambda batch: actor.loss(batch, generator),
                actor.config.to_dict(), actor.pathway_state_dict, actor.load_pathway_state_dict, base=config.base)
 
@@ -56,7 +58,8 @@ def rapac_actor(data: dict, policy: ChunkGenerator, **keys) -> RAPACActor:
 
 def _rapac(name: str, variant: str, label: str, description: str, alignment: str, default: bool = False) -> Method:
     training = Training(kind="rapac", description=f"RAPAC's pathway, variant {variant!r}, on a frozen base",
-                        job=rapac_job, actor=rapac_actor, options=("max_delay",), fixed={"variant": variant})
+                        job=rapac_job, actor=rapac_actor, options=("max_delay", "min_delay"),
+                        fixed={"variant": variant})
     return register(Method(name=name, label=label, description=description, alignment=alignment,
                            tasks=LEARNED_TASKS, load=load_checkpoint, training=training, default=default))
 

@@ -104,7 +104,8 @@ LEVEL_CONFIGS: dict[str, ExpertConfig] = {
     # the ball is routed over the wall (top 1.47 m at x 3.16), not pinned against it
     "chain_lander": ExpertConfig(PlannerConfig(sigma=0.3, initial_action=_HOVER),
                                  CostConfig(goal_speed=2.0, via=(3.16, 2.0))),
-    "h17_unicycle": ExpertConfig(cost=CostConfig(tilt=0.5)),
+    # under Kinetix's gravity (-9.81) tilt 0.5 kept the body up but rarely reached the goal (0 of 47); 4.0: 30 of 30
+    "h17_unicycle": ExpertConfig(cost=CostConfig(tilt=4.0)),
     # the goal is reached on the second bounce, over 2 s after the first one
     "trampoline": ExpertConfig(PlannerConfig(horizon=96)),
 }

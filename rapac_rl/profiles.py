@@ -141,11 +141,11 @@ KINETIX = TaskProfile(
     ablation=_LEARNED_ABLATION,
     # the levels whose teacher-cloned base is the better one at N(0, I): grasp_easy 0.97 against 0.70, catcher_v3
     # 0.58 against 0.47, mjc_walker 0.68 (cpu size) against 0.37, car_launch 0.75 against 0.16; on
-    # catapult the expert-cloned base is (0.67 against 0.54), and mjc_half_cheetah's teacher fails; mjc_swimmer's
-    # two are level (1.00), and the teacher's labels, functions of the state as RTC's RL experts' are, decide
-    # (docs/results/kinetix.md, "Teacher demonstrations")
+    # chain_lander 0.95 against 0.87; on catapult the expert-cloned base is (0.67 against 0.54), and mjc_half_cheetah's
+    # teacher fails; mjc_swimmer's two are level (1.00), and the teacher's labels, functions of the state as RTC's RL
+    # experts' are, decide (docs/results/kinetix.md, "Teacher demonstrations")
     demonstrator=tuple((f"kinetix/{level}", "teacher") for level in ("grasp_easy", "catcher_v3", "mjc_walker",
-                                                                     "car_launch", "mjc_swimmer")),
+                                                                     "car_launch", "mjc_swimmer", "chain_lander")),
     demos=DemoSource(root="data/demos", suffix="", episodes=500, expert_workers=1, replay_workers=1),
     sweep=Sweep(episodes=100, num_envs=25, workers=1, export_to=""),
 )

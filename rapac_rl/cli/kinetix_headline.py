@@ -73,6 +73,8 @@ def level_records(records: list[dict], task: str, episodes: int, pretrained: Pat
         committed = pretrained / f"kinetix_{task.partition('/')[2]}" / f"seed{seed}" / "base" / "final.pt"
         if committed.exists():
             base = file_hash(committed)
+            if base not in bases:
+                notes.append(f"seed {seed}: no cells of its committed base {committed} yet")
         elif seed == 0:
             notes.append(f"seed 0's cells are left out: its base is not committed ({committed}), so they are of a "
                          "retired set")
@@ -87,20 +89,12 @@ def level_records(records: list[dict], task: str, episodes: int, pretrained: Pat
 
 
 def summarize_level(records: list[dict]) -> dict[tuple[str, int], Cell]:
-    """Per (method, delay): the mean over seeds and its standard error."""
-    from rapac_rl.results import standard_error
+    """Per (method, delay): :func:`~rapac_rl.results.summarize`'s mean over seeds, with its binomial
+    standard error combined with the spread between seeds."""
+    from rapac_rl.results import summarize
 
-    by_cell: dict[tuple[str, int], list[dict]] = {}
-    for r in records:
-        by_cell.setdefault((r["method"], r["delay"]), []).append(r)
-    out = {}
-    for key, rows in by_cell.items():
-        rates = [r["success_rate"] for r in rows]
-        mean = statistics.fmean(rates)
-        spread = statistics.stdev(rates) ** 2 / len(rates) if len(rates) > 1 else 0.0
-        binomial = standard_error(mean, sum(r["episodes"] for r in rows))
-        out[key] = Cell(mean, math.sqrt(binomial**2 + spread), len(rows))
-    return out
+    return {(m, d): Cell(s["mean"], math.sqrt(s["se"] ** 2 + s["std"] ** 2 / s["seeds"]), s["seeds"])
+            for (_, m, d), s in summarize(records).items()} if records else {}
 
 
 def targets(levels: dict[str, dict[tuple[str, int], Cell]], rapac: str = "rapac") -> list[tuple[str, bool | None, str]]:
@@ -124,11 +118,12 @@ def targets(levels: dict[str, dict[tuple[str, int], Cell]], rapac: str = "rapac"
     over = f"over {len(complete)} of {len(names)} levels"
 
     def met(ok: bool) -> bool | None:
+        """A per-level target fails as soon as one level fails it; a mean over levels waits for all of them."""
         return ok if whole else (False if complete and not ok else None)
 
     return [
-        ("Naive d=0 mean >= 0.80", met(naive0 >= 0.80), f"{naive0:.3f} {over}"),
-        ("RAPAC-DP d=4 mean >= 0.90 x Naive d=0 mean", met(rapac4 >= 0.9 * naive0),
+        ("Naive d=0 mean >= 0.80", naive0 >= 0.80 if whole else None, f"{naive0:.3f} {over}"),
+        ("RAPAC-DP d=4 mean >= 0.90 x Naive d=0 mean", rapac4 >= 0.9 * naive0 if whole else None,
          f"{rapac4:.3f} against {0.9 * naive0:.3f} {over}"),
         ("RAPAC-DP >= Naive at d=0 within one SE on every level", met(not below),
          "below on: " + (", ".join(t.partition("/")[2] for t in below) or "none")),

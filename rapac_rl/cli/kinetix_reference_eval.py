@@ -35,7 +35,8 @@ def parse_args(argv: list[str] | None = None):
                             description="Success versus delay of trained policies in the pymunk port "
                                         "and in the original Kinetix.")
     parser.add_argument("--levels", nargs="+", default=["cartpole_thrust"], metavar="LEVEL", choices=LEVELS,
-                        help="levels, space-separated (default: cartpole_thrust; a level needs seed --seed of its methods under --checkpoints)")
+                        help="levels, space-separated (default: cartpole_thrust); each needs its methods' "
+                             "checkpoints of --seed under --checkpoints")
     parser.add_argument("--methods", default="naive,rapac",
                         help="comma-separated methods of python -m rapac_rl.eval (default: naive,rapac)")
     parser.add_argument("--delays", type=int_list, default=list(KINETIX.delays),

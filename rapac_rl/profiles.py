@@ -147,7 +147,9 @@ KINETIX = TaskProfile(
     demonstrator=tuple((f"kinetix/{level}", "teacher") for level in ("grasp_easy", "catcher_v3", "mjc_walker",
                                                                      "car_launch", "mjc_swimmer", "chain_lander")),
     demos=DemoSource(root="data/demos", suffix="", episodes=500, expert_workers=1, replay_workers=1),
-    sweep=Sweep(episodes=100, num_envs=25, workers=1, export_to=""),
+    # the two ways of bypassing the pathway differ in each episode's first chunk at d >= 1, by several standard errors
+    # on car_launch and chain_lander (docs/results/kinetix.md, "Issue 19's headline")
+    sweep=Sweep(episodes=100, num_envs=25, workers=1, export_to="", also=("rapac-bypass", "rapac-bypass-d0")),
 )
 ROBOMIMIC = TaskProfile(
     family="robomimic", horizon=16, execute=8, max_delay=7, delays=tuple(range(8)), action_noise=0.0, noise_scale=1.0,

@@ -176,6 +176,26 @@ def test_rapac_bypass_is_the_base_delay_free_and_the_pathway_with_pending(checkp
     assert not torch.allclose(bypassed, executed("naive", 3))
 
 
+def test_rapac_bypass_d0_is_the_base_on_a_delay_free_link_and_the_pathway_on_every_request_otherwise(checkpoints):
+    from rapac_rl.cli.eval import delayed_env
+    from rapac_rl.methods import MethodContext, methods_for
+
+    def executed(method, delay):
+        built = methods_for(TASK)[method].build(MethodContext(TASK, 0, 8, 4, checkpoints, noise_scale=0.0,
+                                                              delay=delay))
+        env = delayed_env(TASK, 3, 0.0, 8, 4, delay, built.alignment, built.corrector)
+        env.set_seed(0)
+        return env.rollout(24, built.actor, break_when_any_done=False)["executed_action"]
+
+    assert torch.equal(executed("rapac-bypass-d0", 0), executed("naive", 0))
+    # d = 3: the pathway serves the first request too, where rapac-bypass gives the base's chunk
+    gated = executed("rapac-bypass-d0", 3)
+    assert torch.equal(gated, executed("rapac", 3))
+    assert not torch.equal(gated, executed("rapac-bypass", 3))
+    with pytest.raises(ValueError, match="rapac-bypass-d0 on .*not a fixed integer"):
+        methods_for(TASK)["rapac-bypass-d0"].build(MethodContext(TASK, 0, 8, 4, checkpoints))
+
+
 def test_several_checkpoint_roots_take_each_seed_from_the_first_that_holds_it(checkpoints, tmp_path, capsys):
     import shutil
 

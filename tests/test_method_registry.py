@@ -38,7 +38,8 @@ def test_every_method_declares_its_folder_alignment_and_training():
         "naive": ("base", "request", True), "rtc": ("base", "request", True), "rtc-hard": ("base", "request", False),
         "a2c2": ("a2c2", "request", True), "rapac": ("rapac", "response", True),
         "rapac-lora": ("rapac-lora", "request", False), "rapac-target": ("rapac-target", "response", False),
-        "rapac-delay": ("rapac-delay", "response", False), "rapac-bypass": ("rapac", "response", False)}
+        "rapac-delay": ("rapac-delay", "response", False), "rapac-bypass": ("rapac", "response", False),
+        "rapac-bypass-d0": ("rapac", "response", False)}
     assert methods_for("robomimic/can") == learned
     pendulum = methods_for("gym/Pendulum-v1")
     assert {n: (m.folder, m.alignment) for n, m in pendulum.items()} == {

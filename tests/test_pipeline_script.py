@@ -42,7 +42,7 @@ def test_pipeline_in_two_lanes_replays_the_record_and_fills_every_cell(tmp_path)
     assert torch.load(exported / "rapac" / "final.pt", weights_only=True)["base"]["hash"] == base_hash
     records = json.loads((tmp_path / "results" / "results.json").read_text())
     cells = {(r["method"], r["delay"]) for r in records}
-    methods = ("naive", "rtc", "a2c2", "rapac", "rapac-lora", "rapac-target", "rapac-bypass")
+    methods = ("naive", "rtc", "a2c2", "rapac", "rapac-lora", "rapac-target", "rapac-bypass", "rapac-bypass-d0")
     assert cells == {(m, d) for m in methods for d in range(5)}
     assert len(records) == len(cells)  # no cell evaluated twice by the two lanes
 
@@ -54,7 +54,7 @@ def test_methods_must_be_the_pipelines_own_before_anything_runs(tmp_path):
                           capture_output=True, text=True, timeout=120)
     assert done.returncode == 2
     assert ("error: METHODS names rtc-hard, not one of: naive rtc a2c2 rapac rapac-lora rapac-target "
-            "rapac-bypass") in done.stderr
+            "rapac-bypass rapac-bypass-d0") in done.stderr
     assert not (tmp_path / "demos").exists()
 
 

@@ -466,7 +466,7 @@ def run_cell(cell: dict, args: argparse.Namespace, progress: bool = True) -> dic
     method = methods_for(task)[cell["method"]]
     sampler = parse_sampler(cell["sampler"]) if cell["sampler"] else None
     built = method.build(MethodContext(task, seed, cell["horizon"], cell["execute"], args.checkpoints,
-                                       cell["noise_scale"], sampler))
+                                       cell["noise_scale"], sampler, delay if isinstance(delay, int) else None))
     create_env = functools.partial(delayed_env, task, cell["num_envs"], cell["action_noise"], cell["horizon"],
                                    cell["execute"], delay, built.alignment, built.corrector, estimator)
     start, measured = time.time(), {}

@@ -168,9 +168,10 @@ def build_parser() -> argparse.ArgumentParser:
     for recipe, folder in RESULTS.items():
         parser.add_argument(f"--{recipe}-results", type=Path, default=Path(folder), metavar="DIR",
                             help=f"the cells of the levels on the {recipe}'s demonstrations (default: {folder})")
-    parser.add_argument("--rapac", choices=["rapac", "rapac-bypass"], default="rapac",
-                        help="the method the targets take as RAPAC-DP: rapac, or rapac-bypass (the frozen base "
-                             "where nothing is pending, the measured option) (default: rapac)")
+    parser.add_argument("--rapac", choices=["rapac", "rapac-bypass", "rapac-bypass-d0"], default="rapac",
+                        help="the method the targets take as RAPAC-DP: rapac, rapac-bypass (the frozen base "
+                             "where nothing is pending) or rapac-bypass-d0 (the frozen base where the link's "
+                             "delay is 0), the measured options (default: rapac)")
     parser.add_argument("--pretrained", type=Path, default=Path("pretrained"),
                         help="the committed checkpoints, which pick a seed's base (default: pretrained)")
     return parser

@@ -109,11 +109,12 @@ def main(argv: list[str] | None = None) -> None:
     for level in args.levels:
         task = f"kinetix/{level}"
         for method in args.methods:
-            with one_line_errors():
-                built = methods_for(task)[method].build(MethodContext(
-                    task, args.seed, KINETIX.horizon, KINETIX.execute, args.checkpoints, KINETIX.noise_scale))
             cells = results["levels"].setdefault(level, {}).setdefault(method, {})
             for delay in args.delays:
+                with one_line_errors():
+                    built = methods_for(task)[method].build(MethodContext(
+                        task, args.seed, KINETIX.horizon, KINETIX.execute, args.checkpoints, KINETIX.noise_scale,
+                        delay=delay))
                 for simulator in SIMULATORS:
                     create = functools.partial(delayed_env, level, simulator, args.num_envs, delay,
                                                built.alignment, built.corrector)

@@ -14,8 +14,9 @@ scripted Pendulum methods). docs/adding_a_method.md shows how a new one is added
 
 Examples:
     >>> from rapac_rl.methods import default_methods, methods_for
-    >>> list(methods_for("kinetix/cartpole_thrust"))
-    ['naive', 'rtc', 'rtc-hard', 'a2c2', 'rapac', 'rapac-lora', 'rapac-target', 'rapac-delay', 'rapac-bypass']
+    >>> list(methods_for("kinetix/cartpole_thrust"))  # doctest: +NORMALIZE_WHITESPACE
+    ['naive', 'rtc', 'rtc-hard', 'a2c2', 'rapac', 'rapac-lora', 'rapac-target', 'rapac-delay', 'rapac-bypass',
+     'rapac-bypass-d0']
     >>> default_methods("gym/Pendulum-v1")
     ['naive', 'pending-aware', 'response-blind']
 """

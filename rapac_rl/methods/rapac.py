@@ -8,7 +8,10 @@ Table I variants that add its parts one at a time.
   not say how);
 - ``rapac``: the whole pathway (the pending actions through the encoder);
 - ``rapac-bypass``: ``rapac``'s checkpoint, with the frozen base wherever nothing is pending
-  (every request at ``d = 0``): :attr:`~rapac_rl.policies.RAPACActor.bypass_when_empty`.
+  (every request at ``d = 0``): :attr:`~rapac_rl.policies.RAPACActor.bypass_when_empty`;
+- ``rapac-bypass-d0``: ``rapac``'s checkpoint, with the frozen base where the link's delay is 0 and
+  the pathway everywhere at ``d >= 1``, each episode's first request (served at delay 0) included:
+  the paper's deployment option of bypassing the pathway "when delay is absent", with d known.
 
 Each trains its own checkpoint (``python -m rapac_rl.train rapac-lora --base BASE``); all are
 ``"rapac"`` checkpoints whose spec names the variant (:class:`~rapac_rl.policies.RAPACConfig`).
@@ -86,3 +89,17 @@ RAPAC_BYPASS = register(Method(
     name="rapac-bypass", label="RAPAC-DP, base when nothing pending",
     description="RAPAC-DP's checkpoint; the frozen base exactly where no action is pending (d = 0)",
     alignment="response", tasks=LEARNED_TASKS, load=bypassing_actor, reuses="rapac", default=False))
+
+
+def delay_free_bypassing_actor(ctx: MethodContext, path: Path | None) -> RAPACActor:
+    """The ``rapac`` checkpoint's actor, the frozen base throughout where the link's delay is 0."""
+    if ctx.delay is None:
+        raise ValueError(f"rapac-bypass-d0 on {ctx.task}: the rollout's delay is not a fixed integer, so whether "
+                         "the link is delay-free is not known; give a fixed delay (e.g. --delays 0-4)")
+    return bypassing_actor(ctx, path) if ctx.delay == 0 else load_checkpoint(ctx, path)
+
+
+RAPAC_BYPASS_D0 = register(Method(
+    name="rapac-bypass-d0", label="RAPAC-DP, base when d = 0",
+    description="RAPAC-DP's checkpoint; the frozen base exactly where the link's delay is 0, the pathway at d >= 1",
+    alignment="response", tasks=LEARNED_TASKS, load=delay_free_bypassing_actor, reuses="rapac", default=False))

@@ -39,6 +39,8 @@ class MethodContext:
     noise_scale: float = 1.0
     sampler: tuple[str, int] | None = None
     """Diffusion bases: replaces the checkpoint's sampler, e.g. ``("ddpm", 100)``."""
+    delay: int | None = None
+    """The link's fixed delay d of the rollout, as the policy is told it; None where it varies or is not known."""
 
 
 @dataclass

@@ -35,7 +35,8 @@ def parse_args(argv: list[str] | None = None):
                             description="Success versus delay of trained policies in the pymunk port "
                                         "and in the original Kinetix.")
     parser.add_argument("--levels", nargs="+", default=["cartpole_thrust"], metavar="LEVEL", choices=LEVELS,
-                        help="levels, space-separated (default: cartpole_thrust, the one shipped with checkpoints)")
+                        help="levels, space-separated (default: cartpole_thrust); each needs its methods' "
+                             "checkpoints of --seed under --checkpoints")
     parser.add_argument("--methods", default="naive,rapac",
                         help="comma-separated methods of python -m rapac_rl.eval (default: naive,rapac)")
     parser.add_argument("--delays", type=int_list, default=list(KINETIX.delays),
@@ -108,11 +109,12 @@ def main(argv: list[str] | None = None) -> None:
     for level in args.levels:
         task = f"kinetix/{level}"
         for method in args.methods:
-            with one_line_errors():
-                built = methods_for(task)[method].build(MethodContext(
-                    task, args.seed, KINETIX.horizon, KINETIX.execute, args.checkpoints, KINETIX.noise_scale))
             cells = results["levels"].setdefault(level, {}).setdefault(method, {})
             for delay in args.delays:
+                with one_line_errors():
+                    built = methods_for(task)[method].build(MethodContext(
+                        task, args.seed, KINETIX.horizon, KINETIX.execute, args.checkpoints, KINETIX.noise_scale,
+                        delay=delay))
                 for simulator in SIMULATORS:
                     create = functools.partial(delayed_env, level, simulator, args.num_envs, delay,
                                                built.alignment, built.corrector)

@@ -42,6 +42,12 @@ def test_train_resume_and_every_kind(tmp_path, capsys):
     assert all(torch.equal(v, straight["state"][k]) for k, v in resumed["state"].items())
     assert (tmp_path / "base" / "base" / "scalars" / "loss.csv").read_text().count("\n") == 6
     assert isinstance(load_actor(tmp_path / "base" / "final.pt", task=TASK), FlowActor)
+    # a finished run run again leaves its final.pt as it is, byte for byte (results cells name its hash),
+    # even where the arguments saved with it differ (here --log-every; a new command option does the same)
+    written = (tmp_path / "base" / "final.pt").read_bytes()
+    assert main(["base", *common(demos, tmp_path / "base", 6), "--log-every", "3"]) == 0
+    assert "already trained to step 6; left as it is" in capsys.readouterr().out
+    assert (tmp_path / "base" / "final.pt").read_bytes() == written
 
     base = str(tmp_path / "base" / "final.pt")
     assert main(["rapac", *common(demos, tmp_path / "rapac", 3, "--base", base, "--variant", "full")]) == 0

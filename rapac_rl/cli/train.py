@@ -354,6 +354,12 @@ def run(config: TrainConfig) -> None:
         start = saved["train"]["step"]
         init = saved["train"].get("init")
         print(f"resuming from {latest} at step {start}")
+        final = out / "final.pt"
+        if start >= config.steps and final.exists() and read_checkpoint(final)["train"].get("step") == start:
+            # rewriting it would change its bytes (the arguments saved with it grow as the command does),
+            # and every results cell names the file's hash
+            print(f"{final} is already trained to step {start}; left as it is (a larger --steps trains further)")
+            return
 
     def save(path: Path, step: int) -> None:
         train = {"step": step, "optimizer": optimizer.state_dict(), "generator": generator.get_state(),

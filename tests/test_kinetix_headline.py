@@ -124,3 +124,21 @@ def test_the_recipe_script_runs_the_script_of_the_levels_demonstrator(tmp_path):
     assert run("grasp_easy", "1", "2") == "kinetix_teacher.sh grasp_easy 1 2"
     assert run("catapult") == "kinetix_protocol3.sh catapult"
     assert run("--help").startswith("usage: scripts/kinetix_recipe.sh LEVEL [SEED ...]")
+
+
+def test_the_targets_take_the_method_named_by_rapac(tmp_path, capsys):
+    pretrained = tmp_path / "pretrained"
+    base = committed_base(pretrained, "catapult", 0)
+    rows = [record("catapult", "naive", 0, 0, 0.70, base), record("catapult", "rapac", 0, 0, 0.50, base),
+            record("catapult", "rapac", 4, 0, 0.60, base), record("catapult", "rapac-bypass-d0", 0, 0, 0.70, base),
+            record("catapult", "rapac-bypass-d0", 4, 0, 0.50, base)]
+    (tmp_path / "expert").mkdir()
+    (tmp_path / "expert" / "results.json").write_text(json.dumps(rows))
+    common = ["--levels", "catapult", "--expert-results", str(tmp_path / "expert"), "--pretrained", str(pretrained)]
+    assert main(common) == 0
+    assert "within one SE on every level: NOT met (below on: catapult)" in capsys.readouterr().out
+    assert main([*common, "--rapac", "rapac-bypass-d0"]) == 0
+    out = capsys.readouterr().out
+    assert "targets, with rapac-bypass-d0 as RAPAC-DP:" in out
+    assert "within one SE on every level: met (below on: none)" in out
+    assert "RAPAC-DP keeps >= 80% of d=0 at d=4 where Naive d=0 > 0.5: NOT met (less on: catapult)" in out

@@ -34,7 +34,8 @@ from rapac_rl.arguments import ArgumentParser, positive_int
 PROG = "python -m rapac_rl.cli.kinetix_headline"
 RESULTS = {"expert": "results/kinetix_protocol3", "teacher": "results/kinetix_teacher"}
 """Where each recipe's script writes its cells."""
-METHODS = {"naive": "Naive", "rtc": "RTC", "a2c2": "A2C2", "rapac": "RAPAC-DP", "rapac-bypass": "bypass"}
+METHODS = {"naive": "Naive", "rtc": "RTC", "a2c2": "A2C2", "rapac": "RAPAC-DP", "rapac-bypass": "bypass",
+           "rapac-bypass-d0": "bypass at d=0"}
 COLUMNS = (("naive", 0), ("naive", 4), ("rtc", 4), ("a2c2", 4), ("rapac", 0), ("rapac", 4), ("rapac-bypass", 0),
            ("rapac-bypass", 4))
 SEEDS_WANTED = 3

@@ -136,7 +136,13 @@ def test_the_targets_take_the_method_named_by_rapac(tmp_path, capsys):
     (tmp_path / "expert" / "results.json").write_text(json.dumps(rows))
     common = ["--levels", "catapult", "--expert-results", str(tmp_path / "expert"), "--pretrained", str(pretrained)]
     assert main(common) == 0
-    assert "within one SE on every level: NOT met (below on: catapult)" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "within one SE on every level: NOT met (below on: catapult)" in out
+    assert "| catapult | expert | 1 |" in out
+    rows.append(record("catapult", "naive", 0, 1, 0.70, base))  # a second seed with only its first cell
+    (tmp_path / "expert" / "results.json").write_text(json.dumps(rows))
+    assert main(common) == 0
+    assert "| catapult | expert | 1-2 |" in capsys.readouterr().out
     assert main([*common, "--rapac", "rapac-bypass-d0"]) == 0
     out = capsys.readouterr().out
     assert "targets, with rapac-bypass-d0 as RAPAC-DP:" in out

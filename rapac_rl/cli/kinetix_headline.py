@@ -141,7 +141,8 @@ def format_headline(levels: dict[str, dict[tuple[str, int], Cell]], recipes: dic
     header = ["level", "demonstrations", "seeds", *(f"{METHODS[m]} d={d}" for m, d in COLUMNS)]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for task, cells in levels.items():
-        seeds = max((c.seeds for c in cells.values()), default=0)
+        counts = sorted({c.seeds for c in cells.values()}) or [0]
+        seeds = str(counts[0]) if len(counts) == 1 else f"{counts[0]}-{counts[-1]}"  # a seed still being evaluated
         shown = [f"{cells[k].mean:.2f} [{cells[k].se:.3f}]" if k in cells else "-" for k in COLUMNS]
         lines.append(f"| {task.partition('/')[2]} | {recipes[task]} | {seeds} | " + " | ".join(shown) + " |")
     means = []

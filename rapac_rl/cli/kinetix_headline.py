@@ -170,7 +170,7 @@ def build_parser() -> argparse.ArgumentParser:
     for recipe, folder in RESULTS.items():
         parser.add_argument(f"--{recipe}-results", type=Path, default=Path(folder), metavar="DIR",
                             help=f"the cells of the levels on the {recipe}'s demonstrations (default: {folder})")
-    parser.add_argument("--rapac", choices=["rapac", "rapac-bypass", "rapac-bypass-d0"], default="rapac",
+    parser.add_argument("--rapac", choices=[m for m in METHODS if m.startswith("rapac")], default="rapac",
                         help="the method the targets take as RAPAC-DP: rapac, rapac-bypass (the frozen base "
                              "where nothing is pending) or rapac-bypass-d0 (the frozen base where the link's "
                              "delay is 0), the measured options (default: rapac)")

@@ -40,7 +40,7 @@ class MethodContext:
     sampler: tuple[str, int] | None = None
     """Diffusion bases: replaces the checkpoint's sampler, e.g. ``("ddpm", 100)``."""
     delay: int | None = None
-    """The link's fixed delay d of the rollout, as the policy is told it; None where it varies or is not known."""
+    """The rollout's fixed link delay d (what a cell's ``--delays`` names); None where it varies."""
 
 
 @dataclass

@@ -56,6 +56,8 @@ def test_sequences_and_drift_on_made_up_runs():
     assert seqs["zero"].shape == (1, 8, 6) and seqs["random"].shape == (3, 8, 6)
     assert (seqs["random"][..., 4:] >= 0).all() and np.array_equal(
         seqs["random"], action_sequences("cartpole_thrust", ["random"], steps=8, count=3, seed=1)["random"])
+    held = action_sequences("catapult", ["held"], steps=5, count=3)["held"]
+    assert (np.abs(held[..., :4]) == 1).all() and (held == held[:, :1]).all() and set(held[..., 4:].flat) <= {0, 1}
     with pytest.raises(ValueError, match="'recorded' kind needs"):
         action_sequences("cartpole_thrust", ["recorded"])
     position = np.zeros((2, 9, 1, 2))

@@ -1,6 +1,6 @@
 """``python -m rapac_rl.cli.kinetix_fidelity``: the pymunk port against the original Kinetix.
 
-Runs the same action sequences (zero, random, recorded) from each level's start state,
+Runs the same action sequences (zero, random, held, recorded) from each level's start state,
 without action noise, in the port and in the original JAX Kinetix (a subprocess of the
 reference venv, see :mod:`rapac_rl.envs.kinetix.reference`; make it with
 ``scripts/kinetix_reference_setup.sh``), and writes ``<out>/<tag>.json`` and a readable
@@ -26,8 +26,6 @@ from rapac_rl.arguments import ArgumentParser, fail, positive_int
 from rapac_rl.atomic_files import atomic_write, write_json_atomic
 
 RECORDS = Path("demo_records/kinetix")
-KINDS = ("zero", "random", "recorded")
-MARKS = (5, 25, 100, 256)
 
 
 def _levels() -> tuple[str, ...]:
@@ -37,6 +35,8 @@ def _levels() -> tuple[str, ...]:
 
 
 def parse_args(argv: list[str] | None = None):
+    from rapac_rl.envs.kinetix.fidelity import KINDS, MARKS
+
     levels = _levels()
     parser = ArgumentParser(prog="python -m rapac_rl.cli.kinetix_fidelity",
                             description="Body drift and episode ends of the pymunk port against the original "
@@ -45,9 +45,10 @@ def parse_args(argv: list[str] | None = None):
                         help=f"levels, space-separated, of: {' '.join(levels)} (default: all 12)")
     parser.add_argument("--kinds", nargs="+", default=list(KINDS), choices=KINDS,
                         help="action sequences: zero; random (uniform in [-1, 1] each step, thrusters "
-                             "clipped to [0, 1]); recorded (the demonstrations' executed actions) (default: all)")
+                             "clipped to [0, 1]); held (one action of +-1 entries, random signs, held "
+                             "throughout); recorded (the demonstrations' executed actions) (default: all)")
     parser.add_argument("--sequences", type=positive_int, default=4,
-                        help="random sequences and recorded episodes per level, >= 1 (default: 4)")
+                        help="random and held sequences and recorded episodes per level, >= 1 (default: 4)")
     parser.add_argument("--steps", type=positive_int, default=256,
                         help="control steps per sequence, 1..256 (default: 256)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the random sequences (default: 0)")

@@ -6,7 +6,9 @@ step by step, and measures how far every dynamic body drifts apart (centroid dis
 wrapped angle difference) and how and when each episode ends. Both simulators keep
 stepping after an episode's end, so the drift is the physics' alone. The sequences
 (:func:`action_sequences`): ``zero``; ``random``, uniform in [-1, 1] each step (seeded);
-``recorded``, the actions the MPPI expert's demonstrations executed (given by the caller).
+``held``, one action of +-1 entries (seeded signs) held for the whole sequence, which drives the
+motors into their joint limits and keeps them there; ``recorded``, the actions the MPPI
+expert's demonstrations executed (given by the caller).
 
 Example:
     >>> from rapac_rl.envs.kinetix.reference import reference_available
@@ -24,7 +26,7 @@ from .batch import SceneBatch, body_poses
 from .env import ACTION_DIM, MAX_STEPS, execute_action
 from .reference import ReferenceKinetix
 
-KINDS = ("zero", "random", "recorded")
+KINDS = ("zero", "random", "held", "recorded")
 MARKS = (5, 25, 100, 256)
 
 
@@ -39,8 +41,8 @@ class ActionSequences(dict):
 
 def action_sequences(level: str, kinds: list[str], steps: int = MAX_STEPS, count: int = 4,
                      seed: int = 0, recorded: list[np.ndarray] | None = None) -> ActionSequences:
-    """The executed actions of each kind: 1 zero sequence, ``count`` random ones (seeded by
-    ``seed`` and the level) and, for ``recorded``, the given episodes' executed actions
+    """The executed actions of each kind: 1 zero sequence, ``count`` random and ``count`` held ones
+    (seeded by ``seed`` and the level) and, for ``recorded``, the given episodes' executed actions
     (each [steps, 6]; ``python -m rapac_rl.cli.kinetix_fidelity`` replays the records for them)."""
     unknown = set(kinds) - set(KINDS)
     if unknown:
@@ -50,9 +52,14 @@ def action_sequences(level: str, kinds: list[str], steps: int = MAX_STEPS, count
         if kind == "zero":
             seqs[kind] = np.zeros((1, steps, ACTION_DIM))
             seqs.lengths[kind] = np.array([steps])
-        elif kind == "random":
-            rng = np.random.default_rng([seed, sum(map(ord, level))])
-            seqs[kind] = execute_action(rng.uniform(-1.0, 1.0, size=(count, steps, ACTION_DIM)))
+        elif kind in ("random", "held"):
+            rng = np.random.default_rng([seed, sum(map(ord, level))] + ([1] if kind == "held" else []))
+            if kind == "random":
+                actions = rng.uniform(-1.0, 1.0, size=(count, steps, ACTION_DIM))
+            else:
+                signs = rng.choice([-1.0, 1.0], size=(count, 1, ACTION_DIM))
+                actions = np.repeat(signs, steps, axis=1)
+            seqs[kind] = execute_action(actions)
             seqs.lengths[kind] = np.full(count, steps)
         else:
             if recorded is None:

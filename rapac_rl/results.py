@@ -17,7 +17,7 @@ from rapac_rl.atomic_files import atomic_write, write_json_atomic
 from rapac_rl.extras import extra_required
 
 
-PROTOCOL = 3
+PROTOCOL = 4
 """The version of the evaluation protocol: how a cell's episodes run beyond what its settings say.
 
 1 (records without a ``protocol`` entry): the collector reset its envs before seeding them, so
@@ -26,12 +26,16 @@ state came from fresh OS entropy and no two runs gave the same numbers. 2: every
 starts seeded. Kinetix resets draw no random numbers, so there protocol 1 gave protocol 2's
 numbers (docs/eval.md, "Cell identity"). 3: the Kinetix port's fidelity fixes (poses at the
 end of the physics step, the first non-zero substep's reward, h17_unicycle's gravity,
-catcher_v3's collision pairs; docs/kinetix.md). Raise it with every change that alters the
+catcher_v3's collision pairs; docs/kinetix.md). 4: the Kinetix motors fade near a joint limit at
+the pose the physics step starts from (they used the pose one position update before it), which
+changes the five levels with limited motors. Raise it with every change that alters the
 numbers the same settings give (executor, rollouts, simulators, policies' sampling), and say
 in :data:`CHANGED_BY` on which tasks it does.
 """
 
-CHANGED_BY = {2: ("gym/", "robomimic/"), 3: ("kinetix/",)}
+CHANGED_BY = {2: ("gym/", "robomimic/"), 3: ("kinetix/",),
+              4: tuple(f"kinetix/{level}" for level in ("grasp_easy", "catapult", "mjc_half_cheetah",
+                                                        "mjc_swimmer", "mjc_walker"))}
 """Per protocol, the task prefixes on which it gives other numbers than the protocol before it."""
 
 IDENTITY = ("task", "method", "delay", "seed", "episodes", "horizon", "execute", "action_noise",

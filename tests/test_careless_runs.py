@@ -357,3 +357,16 @@ def test_help_lists_the_accepted_methods_and_ranges():
     experts = " ".join(command("rapac_rl.cli.kinetix_expert_eval", "--help").stdout.split())
     for flag, text in (("--levels", "Kinetix levels"), ("--episodes", "episodes per level"), ("--seed", "seed + i")):
         assert flag in experts and text in experts
+
+
+def test_protocol_4_keeps_the_kinetix_cells_of_levels_without_limited_motors():
+    """The motor-fade fix (protocol 4) changes only the levels whose motors have joint limits."""
+    from rapac_rl.envs.kinetix import LEVELS
+    from rapac_rl.envs.kinetix.builder import plan_scene
+    from rapac_rl.envs.kinetix.scene import load_scene
+    from rapac_rl.results import same_numbers
+
+    for level in LEVELS:
+        limited = any(m.limits is not None for m in plan_scene(load_scene(level)).motors)
+        assert same_numbers(f"kinetix/{level}", 3, 4) is not limited, level
+    assert same_numbers("robomimic/can", 2, 4) and not same_numbers("kinetix/cartpole_thrust", 2, 4)

@@ -229,6 +229,25 @@ def test_pivots_hold_under_motor_actions(level):
         assert gap < 0.1, f"{level}: a pivot is {gap:.3f} m apart at step {t}"
 
 
+def test_motors_held_at_their_limits_come_to_rest():
+    """Motors that push their joints into the limits hold the swimmer still, as in Kinetix.
+
+    With the motor's fade computed at the pose before the physics step's position update (a
+    step stale), the joints cycled 0.15 rad about the limit and the swimmer hopped along the
+    floor, 1.2 m in 200 control steps of one constant action.
+    """
+    sim = SceneBatch("mjc_swimmer")
+    action = np.zeros((1, 6))
+    action[0, :2] = (1.0, -1.0)
+    for _ in range(50):
+        sim.step(action)
+    start = sim.get_state()[0]
+    for _ in range(150):
+        sim.step(action)
+    moved = np.abs(sim.get_state()[0][:, :2] - start[:, :2]).max()
+    assert moved < 0.005, f"the held swimmer moved {moved:.3f} m"
+
+
 def test_partial_reset_resets_only_chosen_envs():
     env = make_kinetix_env("hard_lunar_lander", num_envs=4, seed=3)
     td = env.reset()

@@ -205,6 +205,7 @@ class _MotorTable:
     spin to the same target with an impulse capped at the law's ``|gain * tanh(0.1 e)|``
     (``e`` at the start of the physics step), so it pulls exactly as hard as the law
     whenever the law would not overshoot its target, and stops at the target otherwise.
+    The fade near a joint limit is taken at the pose the step starts from, as in jax2d.
     """
 
     def __init__(self, plan: ScenePlan) -> None:
@@ -236,7 +237,9 @@ class _MotorTable:
         n = records.shape[0]
         pad = np.zeros((n, 1))
         w = np.concatenate([records[:, :, 5], pad], axis=1)
-        angle = np.concatenate([records[:, :, 0], pad], axis=1)
+        # the step about to run first moves the records' poses by w dt; jax2d fades its motor
+        # at that pose, and its joint limits act there too (see _end_of_step)
+        angle = np.concatenate([records[:, :, 0] + PHYSICS_DT * records[:, :, 5], pad], axis=1)
         a = action[:, self.binding]
         target = self.speed * a
         impulse = self.gain * np.abs(np.tanh(MOTOR_DECAY * (w[:, self.b] - w[:, self.a] - target)))

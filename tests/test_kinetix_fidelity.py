@@ -133,3 +133,33 @@ def test_reference_env_runs_a_delayed_policy_with_the_ports_specs():
     ends = rollout["next", "terminated"][..., 0].nonzero()[:, 1].tolist()
     assert ends == [49, 49] and not rollout["next", "success"].any()
     env.close()
+
+
+def test_reference_eval_resumes_the_cells_it_has(tmp_path, monkeypatch, capsys):
+    """A second run keeps the cells of the same checkpoints and settings, and runs a changed one again."""
+    import rapac_rl.envs.kinetix.reference as reference
+    import rapac_rl.rollouts as rollouts
+    from rapac_rl.rollouts import EpisodeRecord
+
+    runs = []
+
+    def fake_episodes(create, actor, episodes, *, seed, description):
+        runs.append(description)
+        return [EpisodeRecord(i, 0, i % 2 == 0, 0.0, 10, 0) for i in range(episodes)]
+
+    monkeypatch.setattr(reference, "reference_available", lambda: True)
+    monkeypatch.setattr(rollouts, "collect_episodes", fake_episodes)
+    argv = ["--methods", "naive", "--delays", "0,1", "--episodes", "4", "--out", str(tmp_path), "--tag", "t"]
+    kinetix_reference_eval.main(argv)
+    assert len(runs) == 4
+    kinetix_reference_eval.main(argv[:3] + ["0-2"] + argv[4:])
+    assert runs[4:] == ["cartpole_thrust naive d=2 port", "cartpole_thrust naive d=2 reference"]
+    stored = json.loads((tmp_path / "t.json").read_text())
+    cell = stored["levels"]["cartpole_thrust"]["naive"]["reference/1"]
+    assert cell["success_rate"] == 0.5 and cell["identity"]["checkpoints"]
+    cell["identity"]["protocol"] -= 1  # as if an older port had run it
+    (tmp_path / "t.json").write_text(json.dumps(stored))
+    kinetix_reference_eval.main(argv)
+    assert runs[6:] == ["cartpole_thrust naive d=1 port", "cartpole_thrust naive d=1 reference"]
+    with pytest.raises(SystemExit, match="--episodes 8 \\(it has 4\\)"):
+        kinetix_reference_eval.main(argv[:5] + ["8"] + argv[6:])

@@ -9,6 +9,10 @@ writes both success rates to ``<out>/<tag>.json`` and ``<out>/<tag>.txt`` (atomi
 after every cell). A policy that keeps its success and its delay sensitivity in the
 original is evidence that the port is faithful.
 
+The same command run again resumes: a stored cell is kept when it was run with the same
+episodes, env copies and seed, the same checkpoint files (by SHA-256) and the current
+evaluation protocol (:data:`rapac_rl.results.PROTOCOL`); every other cell runs again.
+
 Example (from a shell):
     python -m rapac_rl.cli.kinetix_reference_eval --levels cartpole_thrust --methods naive,rapac \\
         --delays 0-4 --episodes 50 --tag policies
@@ -17,6 +21,7 @@ Example (from a shell):
 from __future__ import annotations
 
 import functools
+import json
 import shlex
 import sys
 from pathlib import Path
@@ -95,22 +100,61 @@ def table(results: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def stored_results(path: Path, args) -> dict:
+    """The levels of an earlier run's ``<tag>.json`` to resume from ({} if there is none).
+
+    Refuses (naming the entry) a file written with other episodes, env copies or seed.
+    """
+    if not path.exists():
+        return {}
+    stored = json.loads(path.read_text())
+    wanted = {"episodes": args.episodes, "num_envs": args.num_envs, "seed": args.seed}
+    differ = [f"--{k.replace('_', '-')} {v} (it has {stored.get(k)})" for k, v in wanted.items() if stored.get(k) != v]
+    if differ:
+        raise fail(f"{path} was written with other settings than {', '.join(differ)}; pass another --tag "
+                   "to keep both")
+    return stored["levels"]
+
+
+def checkpoint_hashes(task: str, method: str, args) -> dict[str, str]:
+    """The SHA-256 of every file that loading ``method``'s checkpoint of ``task`` reads."""
+    from rapac_rl.methods import MethodContext, checkpoint_path, methods_for
+    from rapac_rl.policies.checkpoint import file_hash, loaded_files
+    from rapac_rl.profiles import KINETIX
+
+    folder = methods_for(task)[method].folder
+    if not folder:
+        return {}
+    path = checkpoint_path(MethodContext(task, args.seed, KINETIX.horizon, KINETIX.execute, args.checkpoints), folder)
+    with one_line_errors():
+        return {str(f): file_hash(f) for f in loaded_files(path, task=task)}
+
+
 def main(argv: list[str] | None = None) -> None:
     args = parse_args(argv)
     from rapac_rl.envs.kinetix.reference import ReferenceError, reference_available
     from rapac_rl.methods import MethodContext, methods_for
     from rapac_rl.profiles import KINETIX
+    from rapac_rl.results import PROTOCOL
     from rapac_rl.rollouts import collect_episodes, success_rate
 
     if not reference_available():
         raise fail("the Kinetix reference is not installed: run scripts/kinetix_reference_setup.sh")
     command = "python -m rapac_rl.cli.kinetix_reference_eval " + shlex.join(sys.argv[1:] if argv is None else argv)
-    results = {"command": command, "delays": args.delays, "episodes": args.episodes, "levels": {}}
+    stored = stored_results(args.out / f"{args.tag}.json", args)
+    results = {"command": command, "delays": args.delays, "episodes": args.episodes, "num_envs": args.num_envs,
+               "seed": args.seed, "levels": {}}
     for level in args.levels:
         task = f"kinetix/{level}"
         for method in args.methods:
             cells = results["levels"].setdefault(level, {}).setdefault(method, {})
+            identity = {"checkpoints": checkpoint_hashes(task, method, args), "protocol": PROTOCOL}
             for delay in args.delays:
+                keys = [f"{simulator}/{delay}" for simulator in SIMULATORS]
+                earlier = stored.get(level, {}).get(method, {})
+                if all(earlier.get(k, {}).get("identity") == identity for k in keys):
+                    cells.update({k: earlier[k] for k in keys})
+                    continue
                 with one_line_errors():
                     built = methods_for(task)[method].build(MethodContext(
                         task, args.seed, KINETIX.horizon, KINETIX.execute, args.checkpoints, KINETIX.noise_scale,
@@ -125,7 +169,8 @@ def main(argv: list[str] | None = None) -> None:
                         raise fail(str(error)) from None
                     rate, se = success_rate(records)
                     cells[f"{simulator}/{delay}"] = {"success_rate": rate, "success_se": se,
-                                                     "mean_length": sum(r.length for r in records) / len(records)}
+                                                     "mean_length": sum(r.length for r in records) / len(records),
+                                                     "identity": identity}
                     write_results(args.out, args.tag, results, table)
     print(table(results))
 

@@ -55,18 +55,24 @@ def base_hash(record: dict) -> str | None:
     return next((h for path, h in record["checkpoints"].items() if path.endswith("base/final.pt")), None)
 
 
-def level_records(records: list[dict], task: str, episodes: int, pretrained: Path) -> tuple[list[dict], list[str]]:
-    """``task``'s headline records, one base per seed, and notes on the cells left out."""
+def level_records(records: list[dict], task: str, episodes: int, pretrained: Path,
+                  protocol: int | None = None) -> tuple[list[dict], list[str]]:
+    """``task``'s headline records, one base per seed, and notes on the cells left out.
+
+    A record counts if its protocol gives ``task`` the numbers of ``protocol`` (default: the current).
+    """
     from rapac_rl.policies.checkpoint import file_hash
     from rapac_rl.profiles import profile
-    from rapac_rl.results import PROTOCOL
+    from rapac_rl.results import PROTOCOL, same_numbers
 
     p = profile(task)
+    protocol = PROTOCOL if protocol is None else protocol
     wanted = {"task": task, "episodes": episodes, "horizon": p.horizon, "execute": p.execute,
-              "action_noise": p.action_noise, "noise_scale": p.noise_scale, "protocol": PROTOCOL, "sampler": None,
+              "action_noise": p.action_noise, "noise_scale": p.noise_scale, "sampler": None,
               "estimator": None, "remote": None}
     rows = [r for r in records
-            if r["method"] in METHODS and r["delay"] in p.delays and all(r.get(k) == v for k, v in wanted.items())]
+            if r["method"] in METHODS and r["delay"] in p.delays and all(r.get(k) == v for k, v in wanted.items())
+            and "protocol" in r and same_numbers(task, r["protocol"], protocol)]
     chosen, notes = [], []
     for seed in sorted({r["seed"] for r in rows}):
         of_seed = [r for r in rows if r["seed"] == seed]
@@ -159,6 +165,7 @@ def format_headline(levels: dict[str, dict[tuple[str, int], Cell]], recipes: dic
 
 def build_parser() -> argparse.ArgumentParser:
     from rapac_rl.envs import list_envs
+    from rapac_rl.results import PROTOCOL
 
     levels = [t.partition("/")[2] for t in list_envs() if t.startswith("kinetix/")]
     parser = ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0],
@@ -176,7 +183,20 @@ def build_parser() -> argparse.ArgumentParser:
                              "delay is 0), the measured options (default: rapac)")
     parser.add_argument("--pretrained", type=Path, default=Path("pretrained"),
                         help="the committed checkpoints, which pick a seed's base (default: pretrained)")
+    parser.add_argument("--protocol", type=protocol_version, default=None,
+                        help="show the cells whose numbers are those of this evaluation protocol, 3.."
+                             f"{PROTOCOL} (default: the current, {PROTOCOL}); 3 is the port before fix 5, "
+                             "the motors' fade (docs/kinetix.md)")
     return parser
+
+
+def protocol_version(text: str) -> int:
+    """``--protocol``'s value: a protocol of the fixed port, 3 to the current."""
+    from rapac_rl.results import PROTOCOL
+
+    if not text.isdigit() or not 3 <= int(text) <= PROTOCOL:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a protocol of the fixed Kinetix port, 3..{PROTOCOL}")
+    return int(text)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -192,7 +212,7 @@ def main(argv: list[str] | None = None) -> int:
         if folder not in stores:
             path = folder / "results.json"
             stores[folder] = json.loads(path.read_text()) if path.exists() else []
-        records, level_notes = level_records(stores[folder], task, args.episodes, args.pretrained)
+        records, level_notes = level_records(stores[folder], task, args.episodes, args.pretrained, args.protocol)
         levels[task] = summarize_level(records)
         notes += [f"{level} ({folder}): {note}" for note in level_notes]
     print(format_headline(levels, recipes, args.rapac))

@@ -93,6 +93,18 @@ def test_port_follows_the_reference_on_hard_lunar_lander(tmp_path):
     assert result["ends"][0]["port"] == result["ends"][0]["reference"] == [25, "death"]
 
 
+
+@pytest.mark.slow
+@needs_reference
+def test_port_follows_the_reference_when_motors_hold_their_limits():
+    """Held actions push mjc_swimmer's joints into their limits: the swimmer then lies still in both
+    (before fix 5 the port's fade at a stale pose made it hop, 0.16 m off the reference by step 100)."""
+    from rapac_rl.envs.kinetix.fidelity import compare_level
+
+    seqs = action_sequences("mjc_swimmer", ["held"], steps=100, count=4)
+    result = compare_level("mjc_swimmer", seqs, marks=(100,))["held"]
+    assert result["drift"]["100"]["position_max"] < 0.06
+
 def test_rigid_state_recovers_merged_bodies_from_their_shapes():
     """The reference reports every shape; welded ones (the lander's legs) make one port body."""
     sim = SceneBatch("hard_lunar_lander", 2)

@@ -45,6 +45,12 @@ def test_replay_counts_the_records_that_still_end_as_recorded(tmp_path):
     assert "cartpole_thrust       2/2" in (tmp_path / "r.txt").read_text()
 
 
+def test_the_commands_sequence_kinds_and_marks_are_the_librarys():
+    from rapac_rl.envs.kinetix import fidelity
+
+    assert (kinetix_fidelity.KINDS, kinetix_fidelity.MARKS) == (fidelity.KINDS, fidelity.MARKS)
+
+
 def test_help_runs(capsys):
     with pytest.raises(SystemExit) as done:
         kinetix_fidelity.parse_args(["--help"])

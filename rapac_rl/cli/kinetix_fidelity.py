@@ -26,6 +26,8 @@ from rapac_rl.arguments import ArgumentParser, fail, positive_int
 from rapac_rl.atomic_files import atomic_write, write_json_atomic
 
 RECORDS = Path("demo_records/kinetix")
+KINDS = ("zero", "random", "held", "recorded")  # rapac_rl.envs.kinetix.fidelity's, without loading pymunk for --help
+MARKS = (5, 25, 100, 256)
 
 
 def _levels() -> tuple[str, ...]:
@@ -35,8 +37,6 @@ def _levels() -> tuple[str, ...]:
 
 
 def parse_args(argv: list[str] | None = None):
-    from rapac_rl.envs.kinetix.fidelity import KINDS, MARKS
-
     levels = _levels()
     parser = ArgumentParser(prog="python -m rapac_rl.cli.kinetix_fidelity",
                             description="Body drift and episode ends of the pymunk port against the original "

@@ -70,7 +70,7 @@ def test_list_methods_and_help_load_no_torch():
 
 def test_eval_defaults_are_the_profiles_and_keep_the_committed_cells_identity():
     from rapac_rl.cli.eval import build_parser, make_cell, resolve_chunking
-    from rapac_rl.results import identity_field
+    from rapac_rl.results import identity_field, same_numbers
 
     expected = {"kinetix/cartpole_thrust": (8, 4, 0.1, 1.0, [0, 1, 2, 3, 4]),
                 "robomimic/can": (16, 8, 0.0, 1.0, list(range(8))),
@@ -86,9 +86,10 @@ def test_eval_defaults_are_the_profiles_and_keep_the_committed_cells_identity():
     args = build_parser().parse_args([])
     resolve_chunking(args)
     cell = make_cell(args, {}, LEARNED, committed["method"], committed["delay"], 0)
-    same = ("horizon", "execute", "action_noise", "noise_scale", "episodes", "num_envs", "workers", "protocol",
+    same = ("horizon", "execute", "action_noise", "noise_scale", "episodes", "num_envs", "workers",
             "sampler", "estimator", "remote", "control_hz", "checkpoint")
     assert {k: cell[k] for k in same} == {k: identity_field(committed, k) for k in same}
+    assert same_numbers(committed["task"], identity_field(committed, "protocol"), cell["protocol"])
 
 
 def resolved(*argv: str):

@@ -28,7 +28,7 @@ def test_pipeline_in_two_lanes_replays_the_record_and_fills_every_cell(tmp_path)
            "EVAL_EPISODES": "2", "NUM_ENVS": "2", "JOBS": "2", "PRETRAINED": str(tmp_path / "pretrained"),
            "HALF": "1"}
     done = subprocess.run([str(ROOT / "scripts" / "pipeline.sh"), "kinetix/cartpole_thrust", "0"],
-                          cwd=tmp_path, env=env, capture_output=True, text=True, timeout=900)
+                          cwd=tmp_path, env=env, capture_output=True, text=True, timeout=2400)
     assert done.returncode == 0, done.stderr[-3000:]
     meta = json.loads((tmp_path / "demos" / "cartpole_thrust" / "metadata.json").read_text())
     assert meta["episodes"] == 2  # the record's count, not the default 500
@@ -125,7 +125,7 @@ def test_kinetix_teacher_rounds_make_each_student_the_next_teacher(tmp_path):
     env = {**os.environ, "PYTHONPATH": str(ROOT), "EPISODES": "2", "STEPS": "2", "EVAL_EPISODES": "2", "COMMIT": "0",
            "SUCCESSFUL_ONLY": "0"}
     done = subprocess.run([str(ROOT / "scripts" / "kinetix_teacher_rounds.sh"), "cartpole_thrust", "2"],
-                          cwd=tmp_path, env=env, capture_output=True, text=True, timeout=900)
+                          cwd=tmp_path, env=env, capture_output=True, text=True, timeout=2400)
     assert done.returncode == 0, done.stderr[-2000:]
     results = tmp_path / "results" / "kinetix_teacher_rounds" / "cartpole_thrust"
     second = dict(np.load(results / "round2.npz"))

@@ -1,6 +1,6 @@
 # commit_paths MESSAGE PATH...: with COMMIT=1 (the default), commits the paths alone, one writer at a
 # time; a path under pretrained/ or demo_records/ comes with the artifact list (docs/artifacts.md).
-# Sourced by scripts/kinetix_teacher.sh and scripts/kinetix_teacher_rounds.sh.
+# Sourced by scripts/kinetix_teacher.sh, scripts/kinetix_teacher_rounds.sh and scripts/kinetix_rerecord.sh.
 commit_paths() {
     [[ ${COMMIT:-1} == 1 ]] || return 0
     local message=$1; shift

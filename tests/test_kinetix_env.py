@@ -233,8 +233,8 @@ def test_motors_held_at_their_limits_come_to_rest():
     """Motors that push their joints into the limits hold the swimmer still, as in Kinetix.
 
     With the motor's fade computed at the pose before the physics step's position update (a
-    step stale), the joints cycled 0.15 rad about the limit and the swimmer hopped along the
-    floor, 1.2 m in 200 control steps of one constant action.
+    step stale), the joints cycled about the limit and the swimmer hopped along the floor: it
+    moved 0.90 m in these 150 steps.
     """
     sim = SceneBatch("mjc_swimmer")
     action = np.zeros((1, 6))

@@ -179,5 +179,8 @@ def test_reference_eval_resumes_the_cells_it_has(tmp_path, monkeypatch, capsys):
     (tmp_path / "t.json").write_text(json.dumps(stored))
     kinetix_reference_eval.main(argv)
     assert runs[6:] == ["cartpole_thrust naive d=1 port", "cartpole_thrust naive d=1 reference"]
+    kinetix_reference_eval.main(argv[:1] + ["rapac"] + argv[2:])  # another method: naive's cells stay
+    stored = json.loads((tmp_path / "t.json").read_text())["levels"]["cartpole_thrust"]
+    assert sorted(stored) == ["naive", "rapac"] and len(stored["naive"]) == 6
     with pytest.raises(SystemExit, match="--episodes 8 \\(it has 4\\)"):
         kinetix_reference_eval.main(argv[:5] + ["8"] + argv[6:])

@@ -11,7 +11,8 @@ original is evidence that the port is faithful.
 
 The same command run again resumes: a stored cell is kept when it was run with the same
 episodes, env copies and seed, the same checkpoint files (by SHA-256) and the current
-evaluation protocol (:data:`rapac_rl.results.PROTOCOL`); every other cell runs again.
+evaluation protocol (:data:`rapac_rl.results.PROTOCOL`); every other cell it names runs again.
+Cells of levels, methods and delays the command does not name stay in the file.
 
 Example (from a shell):
     python -m rapac_rl.cli.kinetix_reference_eval --levels cartpole_thrust --methods naive,rapac \\
@@ -100,20 +101,20 @@ def table(results: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def stored_results(path: Path, args) -> dict:
-    """The levels of an earlier run's ``<tag>.json`` to resume from ({} if there is none).
+def stored_results(path: Path, args) -> dict | None:
+    """An earlier run's ``<tag>.json`` to resume from (None if there is none).
 
     Refuses (naming the entry) a file written with other episodes, env copies or seed.
     """
     if not path.exists():
-        return {}
+        return None
     stored = json.loads(path.read_text())
     wanted = {"episodes": args.episodes, "num_envs": args.num_envs, "seed": args.seed}
     differ = [f"--{k.replace('_', '-')} {v} (it has {stored.get(k)})" for k, v in wanted.items() if stored.get(k) != v]
     if differ:
         raise fail(f"{path} was written with other settings than {', '.join(differ)}; pass another --tag "
                    "to keep both")
-    return stored["levels"]
+    return stored
 
 
 def checkpoint_hashes(task: str, method: str, args) -> dict[str, str]:
@@ -141,19 +142,17 @@ def main(argv: list[str] | None = None) -> None:
     if not reference_available():
         raise fail("the Kinetix reference is not installed: run scripts/kinetix_reference_setup.sh")
     command = "python -m rapac_rl.cli.kinetix_reference_eval " + shlex.join(sys.argv[1:] if argv is None else argv)
-    stored = stored_results(args.out / f"{args.tag}.json", args)
-    results = {"command": command, "delays": args.delays, "episodes": args.episodes, "num_envs": args.num_envs,
-               "seed": args.seed, "levels": {}}
+    # the cells of other levels, methods and delays that an earlier run stored are kept as they are
+    stored = stored_results(args.out / f"{args.tag}.json", args) or {"delays": [], "levels": {}}
+    results = {"command": command, "delays": sorted(set(stored["delays"]) | set(args.delays)),
+               "episodes": args.episodes, "num_envs": args.num_envs, "seed": args.seed, "levels": stored["levels"]}
     for level in args.levels:
         task = f"kinetix/{level}"
         for method in args.methods:
             cells = results["levels"].setdefault(level, {}).setdefault(method, {})
             identity = {"checkpoints": checkpoint_hashes(task, method, args), "protocol": PROTOCOL}
             for delay in args.delays:
-                keys = [f"{simulator}/{delay}" for simulator in SIMULATORS]
-                earlier = stored.get(level, {}).get(method, {})
-                if all(earlier.get(k, {}).get("identity") == identity for k in keys):
-                    cells.update({k: earlier[k] for k in keys})
+                if all(cells.get(f"{simulator}/{delay}", {}).get("identity") == identity for simulator in SIMULATORS):
                     continue
                 with one_line_errors():
                     built = methods_for(task)[method].build(MethodContext(

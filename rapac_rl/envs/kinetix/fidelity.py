@@ -52,14 +52,14 @@ def action_sequences(level: str, kinds: list[str], steps: int = MAX_STEPS, count
         if kind == "zero":
             seqs[kind] = np.zeros((1, steps, ACTION_DIM))
             seqs.lengths[kind] = np.array([steps])
-        elif kind in ("random", "held"):
-            rng = np.random.default_rng([seed, sum(map(ord, level))] + ([1] if kind == "held" else []))
-            if kind == "random":
-                actions = rng.uniform(-1.0, 1.0, size=(count, steps, ACTION_DIM))
-            else:
-                signs = rng.choice([-1.0, 1.0], size=(count, 1, ACTION_DIM))
-                actions = np.repeat(signs, steps, axis=1)
-            seqs[kind] = execute_action(actions)
+        elif kind == "random":
+            rng = np.random.default_rng([seed, sum(map(ord, level))])
+            seqs[kind] = execute_action(rng.uniform(-1.0, 1.0, size=(count, steps, ACTION_DIM)))
+            seqs.lengths[kind] = np.full(count, steps)
+        elif kind == "held":
+            rng = np.random.default_rng([seed, sum(map(ord, level)), 1])
+            signs = rng.choice([-1.0, 1.0], size=(count, 1, ACTION_DIM))
+            seqs[kind] = execute_action(np.repeat(signs, steps, axis=1))
             seqs.lengths[kind] = np.full(count, steps)
         else:
             if recorded is None:

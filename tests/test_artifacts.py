@@ -1,15 +1,14 @@
 """The committed artifacts stay within budget, are all listed in docs/artifacts.md, and every
 pathway's base is committed beside it (found by content hash)."""
 
-import importlib.util
 from pathlib import Path
 
 import torch
 
+from project_scripts import load_script
+
 ROOT = Path(__file__).resolve().parent.parent
-spec = importlib.util.spec_from_file_location("artifacts", ROOT / "scripts" / "artifacts.py")
-artifacts = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(artifacts)
+artifacts = load_script("artifacts")
 
 
 def test_committed_artifacts_are_within_budget_and_listed():

@@ -1,17 +1,14 @@
 """scripts/kinetix_label_spread.py: the split of the expert's first actions into label noise and signal."""
 
-import importlib.util
 import json
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-ROOT = Path(__file__).resolve().parent.parent
-spec = importlib.util.spec_from_file_location("kinetix_label_spread", ROOT / "scripts" / "kinetix_label_spread.py")
-label_spread = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(label_spread)
+from project_scripts import load_script
+
+label_spread = load_script("kinetix_label_spread")
 
 
 def test_spread_splits_replans_of_one_state_from_differences_between_states():

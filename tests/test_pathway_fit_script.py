@@ -1,6 +1,5 @@
 """scripts/pathway_fit.py: every method's executed actions against the expert's, offline, on the same noise."""
 
-import importlib.util
 import json
 import os
 import subprocess
@@ -10,6 +9,7 @@ from pathlib import Path
 import torch
 
 from rapac_rl.train import main as train
+from project_scripts import load_script
 from synthetic_demos import write_synthetic_demos
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -17,15 +17,8 @@ SCRIPT = ROOT / "scripts" / "pathway_fit.py"
 ENV = os.environ | {"PYTHONPATH": str(ROOT)}  # this checkout's rapac_rl, not another installed one
 
 
-def load_script():
-    spec = importlib.util.spec_from_file_location("pathway_fit", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 def test_executed_entries_follow_the_alignment_and_windows_stay_in_their_episode():
-    script = load_script()
+    script = load_script("pathway_fit")
     chunk = torch.arange(8.0).reshape(1, 8, 1).repeat(2, 1, 1)
     delay = torch.tensor([0, 3])
     assert script.executed(chunk, delay, 4, "request").squeeze(-1).tolist() == [[0, 1, 2, 3], [3, 4, 5, 6]]

@@ -1,24 +1,13 @@
 """scripts/transport_milestones.py: the milestones read from the simulator, and the expert reaching them in order."""
 
-import importlib.util
-from pathlib import Path
-
 import pytest
 
+from project_scripts import load_script
 from rapac_rl.envs.robomimic import RobomimicEnv
-
-SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "transport_milestones.py"
-
-
-def load_script():
-    spec = importlib.util.spec_from_file_location("transport_milestones", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 def test_a_lid_raised_in_the_simulator_is_lifted_from_that_step_and_nothing_else_is():
-    script = load_script()
+    script = load_script("transport_milestones")
     env = RobomimicEnv("transport", seed=0, terminate_on_success=False)
     env.reset()
     tracker = script.MilestoneTracker(env)
@@ -39,7 +28,7 @@ def test_a_lid_raised_in_the_simulator_is_lifted_from_that_step_and_nothing_else
 
 @pytest.mark.slow
 def test_the_expert_reaches_every_milestone_in_the_task_order():
-    script = load_script()
+    script = load_script("transport_milestones")
     [first] = script.expert_episodes(1, seed=0)
     assert set(first) == set(script.MILESTONES)
     assert first["lid_lifted"] < first["hammer_lifted"] < first["hammer_presented"] < first["hammer_in_target_bin"]

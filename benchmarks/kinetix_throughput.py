@@ -5,7 +5,7 @@ execution noise) and no resets in any loop (finished copies keep simulating):
 
 - ``floor``: a plain Python loop over the env's own pymunk spaces applying the actions as
   a hand-written simulator would (the motor law through each ``SimpleMotor``'s rate and
-  torque limit, thrusters through ``apply_impulse_at_local_point``) and calling ``space.step`` twice
+  torque limit, thrusters through ``apply_force_at_world_point`` at the step's pose) and calling ``space.step`` twice
   per control step, every copy at each control step in turn; it reads nothing back and
   does not clip velocities.
 - ``env``: ``make_env("kinetix/<level>", num_envs=N).step(td)``, the whole torchrl step
@@ -65,8 +65,11 @@ def floor_loop(env, actions: np.ndarray) -> None:
                 for body, t in thrusters:
                     a = act[4 + t.binding]
                     if a:
-                        body.apply_impulse_at_local_point(
-                            (t.local_impulse[0] * a, t.local_impulse[1] * a), t.local_point)
+                        angle = body.angle + body.angular_velocity * PHYSICS_DT
+                        cos, sin = math.cos(angle), math.sin(angle)
+                        (fx, fy), (px, py), centre = t.local_force, t.local_point, body.position
+                        body.apply_force_at_world_point((a * (cos * fx - sin * fy), a * (sin * fx + cos * fy)),
+                                                        (centre.x + cos * px - sin * py, centre.y + sin * px + cos * py))
                 space.step(PHYSICS_DT)
 
 

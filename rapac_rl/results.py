@@ -17,7 +17,7 @@ from rapac_rl.atomic_files import atomic_write, write_json_atomic
 from rapac_rl.extras import extra_required
 
 
-PROTOCOL = 4
+PROTOCOL = 5
 """The version of the evaluation protocol: how a cell's episodes run beyond what its settings say.
 
 1 (records without a ``protocol`` entry): the collector reset its envs before seeding them, so
@@ -28,14 +28,19 @@ numbers (docs/eval.md, "Cell identity"). 3: the Kinetix port's fidelity fixes (p
 end of the physics step, the first non-zero substep's reward, h17_unicycle's gravity,
 catcher_v3's collision pairs; docs/kinetix.md). 4: the Kinetix motors fade near a joint limit at
 the pose the physics step starts from (they used the pose one position update before it), which
-changes the five levels with limited motors. Raise it with every change that alters the
+changes the five levels with limited motors. 5: the Kinetix thrusters push with a force that enters
+the velocity after chipmunk's position update, turned with the body at the step's pose (they were an
+impulse before the step, which moved the body a position update early), which changes the four
+levels with thrusters. Raise it with every change that alters the
 numbers the same settings give (executor, rollouts, simulators, policies' sampling), and say
 in :data:`CHANGED_BY` on which tasks it does.
 """
 
 CHANGED_BY = {2: ("gym/", "robomimic/"), 3: ("kinetix/",),
               4: tuple(f"kinetix/{level}" for level in ("grasp_easy", "catapult", "mjc_half_cheetah",
-                                                        "mjc_swimmer", "mjc_walker"))}
+                                                        "mjc_swimmer", "mjc_walker")),
+              5: tuple(f"kinetix/{level}" for level in ("cartpole_thrust", "hard_lunar_lander", "chain_lander",
+                                                        "catcher_v3"))}
 """Per protocol, the task prefixes on which it gives other numbers than the protocol before it."""
 
 IDENTITY = ("task", "method", "delay", "seed", "episodes", "horizon", "execute", "action_noise",

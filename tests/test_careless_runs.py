@@ -370,3 +370,16 @@ def test_protocol_4_keeps_the_kinetix_cells_of_levels_without_limited_motors():
         limited = any(m.limits is not None for m in plan_scene(load_scene(level)).motors)
         assert same_numbers(f"kinetix/{level}", 3, 4) is not limited, level
     assert same_numbers("robomimic/can", 2, 4) and not same_numbers("kinetix/cartpole_thrust", 2, 4)
+
+
+def test_protocol_5_keeps_the_kinetix_cells_of_levels_without_thrusters():
+    """The thrust fix (protocol 5) changes only the levels with thrusters."""
+    from rapac_rl.envs.kinetix import LEVELS
+    from rapac_rl.envs.kinetix.scene import load_scene
+    from rapac_rl.results import same_numbers
+
+    for level in LEVELS:
+        thrusted = bool(load_scene(level).thrusters)
+        assert same_numbers(f"kinetix/{level}", 4, 5) is not thrusted, level
+    assert same_numbers("robomimic/can", 2, 5) and same_numbers("kinetix/h17_unicycle", 3, 5)
+    assert not same_numbers("kinetix/grasp_easy", 3, 5)

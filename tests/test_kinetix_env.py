@@ -16,6 +16,7 @@ from torchrl.envs.utils import check_env_specs
 from rapac_rl.envs import list_envs, make_env
 from rapac_rl.envs.kinetix import LEVELS, Role, SceneBatch, load_scene, make_kinetix_env, render_scene
 from rapac_rl.envs.kinetix.batch import body_poses, pivot_gaps
+from rapac_rl.envs.kinetix.builder import PHYSICS_DT
 from rapac_rl.envs.kinetix.importer import KINETIX_GRAVITY, import_kinetix_level
 from rapac_rl.envs.kinetix.scene import Scene, components
 
@@ -246,6 +247,47 @@ def test_motors_held_at_their_limits_come_to_rest():
         sim.step(action)
     moved = np.abs(sim.get_state()[0][:, :2] - start[:, :2]).max()
     assert moved < 0.005, f"the held swimmer moved {moved:.3f} m"
+
+
+def test_thrust_enters_the_position_after_the_velocity():
+    """Two physics steps of thrust from rest move the lander by 1.5 times its thrust-gained speed
+    times dt beyond free fall, jax2d's order (v += a dt, then x += v dt: 3 a dt^2 against 2 a dt).
+
+    Thrust applied as an impulse before chipmunk's step entered that step's position update too
+    and moved it 2.5 times: 9 mm more than the reference in one control step of full thrust on
+    cartpole_thrust.
+    """
+    sim = SceneBatch("hard_lunar_lander", num_envs=2)
+    action = np.zeros((2, 6))
+    action[1, 4:6] = 1.0
+    sim.step(action)
+    state = sim.get_state()
+    k = sim.plan.thrusters[0].body
+    push = state[1, k, :2] - state[0, k, :2]
+    kick = state[1, k, 3:5] - state[0, k, 3:5]
+    assert np.linalg.norm(kick) > 0.1
+    np.testing.assert_allclose(push, 1.5 * kick * PHYSICS_DT, rtol=0.01, atol=1e-6)
+
+
+def test_thrust_turns_with_the_pose_of_its_physics_step():
+    """A spinning lander's thrust points along the body at the pose the step starts from (jax2d's),
+    not at chipmunk's pose before its position update, which lags by w dt (0.33 rad here)."""
+    sim = SceneBatch("hard_lunar_lander", num_envs=2)
+    plan = sim.plan
+    k = plan.thrusters[0].body
+    assert all(t.body == k for t in plan.thrusters)
+    state = sim.get_state()
+    state[:, k, 5] = 20.0
+    sim.set_state(state)
+    action = np.zeros((2, 6))
+    action[1, 4:6] = 1.0
+    sim.step(action, substeps=1)
+    after = sim.get_state()
+    kick = after[1, k, 3:5] - after[0, k, 3:5]
+    force = np.sum([t.local_force for t in plan.thrusters], axis=0)
+    angle = state[0, k, 2]
+    turned = np.array([[math.cos(angle), -math.sin(angle)], [math.sin(angle), math.cos(angle)]]) @ force
+    np.testing.assert_allclose(kick, turned / plan.dynamic_mass[k] * PHYSICS_DT, rtol=1e-6, atol=1e-9)
 
 
 def test_partial_reset_resets_only_chosen_envs():

@@ -5,6 +5,7 @@ one level and the reference as a torchrl env (slow)."""
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -16,6 +17,8 @@ from rapac_rl.envs.kinetix.env import execute_action
 from rapac_rl.envs.kinetix.fidelity import action_sequences, drift
 from rapac_rl.envs.kinetix.reference import SETUP_HINT, reference_available
 from rapac_rl.envs.kinetix.reference_env import ReferenceKinetixEnv, rigid_state
+
+from project_scripts import load_script
 
 needs_reference = pytest.mark.skipif(
     not reference_available(), reason=f"the Kinetix reference venv or its level files are missing: {SETUP_HINT}")
@@ -38,11 +41,11 @@ def test_argument_errors_name_the_bad_value(argv, message, capsys):
 
 
 def test_replay_counts_the_records_that_still_end_as_recorded(tmp_path):
-    kinetix_fidelity.main(["--replay", "--levels", "cartpole_thrust", "--sequences", "2",
+    kinetix_fidelity.main(["--replay", "--levels", "car_launch", "--sequences", "2",
                            "--out", str(tmp_path), "--tag", "r"])
-    result = json.loads((tmp_path / "r.json").read_text())["levels"]["cartpole_thrust"]
+    result = json.loads((tmp_path / "r.json").read_text())["levels"]["car_launch"]
     assert result == {"episodes": 2, "as_recorded": 2, "changed": []}
-    assert "cartpole_thrust       2/2" in (tmp_path / "r.txt").read_text()
+    assert "car_launch            2/2" in (tmp_path / "r.txt").read_text()
 
 
 def test_the_commands_sequence_kinds_and_marks_are_the_librarys():
@@ -98,6 +101,27 @@ def test_port_follows_the_reference_on_hard_lunar_lander(tmp_path):
     # port forgot a touch that lasted one substep only and died a step later)
     assert result["ends"][0]["port"] == result["ends"][0]["reference"] == [25, "death"]
 
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["cartpole_thrust", "--action", "1,2"], "--action: '1,2' has 2 entries, not 6"),
+    (["cartpole_thrust", "--action", "a,b,c,d,e,f"], "--action: 'a,b,c,d,e,f' is not 6 comma-separated numbers"),
+    (["cartpole_thrust", "--body", "9"], "--body: 9 is not a body of cartpole_thrust (0..8)"),
+])
+def test_observation_gap_rejects_bad_input(argv, message):
+    with pytest.raises(SystemExit, match=re.escape(message)):
+        load_script("kinetix_observation_gap").main(argv)
+
+
+@pytest.mark.slow
+@needs_reference
+def test_thrust_moves_the_cart_as_in_the_reference(capsys):
+    """One control step of full thrust from rest: the port's observation equals the reference's to
+    1e-4 (before fix 6 the cart was 8.9 mm ahead, the thrust's impulse entering a position update early)."""
+    load_script("kinetix_observation_gap").main(["cartpole_thrust", "--action", "0,0,0,0,1,0", "--marks", "1"])
+    line = next(row for row in capsys.readouterr().out.splitlines() if row.startswith("step   1"))
+    gaps = [float(v) for v in re.findall(r" (\d+\.\d+) \(", line)]
+    assert len(gaps) == 7 and max(gaps) < 1e-4, line
 
 
 @pytest.mark.slow

@@ -19,6 +19,7 @@ Example:
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -74,7 +75,7 @@ class SceneBatch:
 
     def _thruster_table(self, copy: BuiltSpace) -> list[tuple]:
         # C body handles, as for the motors: pymunk's wrapper cost about a tenth of a thruster level's step
-        return [(copy.bodies[t.body]._body, 4 + t.binding, t.local_impulse, tuple(t.local_point))
+        return [(copy.bodies[t.body]._body, 4 + t.binding, t.local_force, tuple(t.local_point))
                 for t in self.plan.thrusters]
 
     @staticmethod
@@ -135,15 +136,24 @@ class SceneBatch:
         action = np.asarray(action, dtype=np.float64)
         actions = action.tolist()
         reward = np.zeros(self.num_envs)
-        space_step, apply_impulse = chipmunk.cpSpaceStep, chipmunk.cpBodyApplyImpulseAtLocalPoint
+        space_step, apply_force = chipmunk.cpSpaceStep, chipmunk.cpBodyApplyForceAtWorldPoint
+        get_angle, get_spin, get_position = (chipmunk.cpBodyGetAngle, chipmunk.cpBodyGetAngularVelocity,
+                                             chipmunk.cpBodyGetPosition)
         for substep in range(substeps):
             if self._motors:
                 self._drive_motors(action)
             for space, thrusters, act in zip(self._space_handles, self._thrusters, actions):
-                for body, entry, impulse, point in thrusters:
+                for body, entry, (fx, fy), (px, py) in thrusters:
                     a = act[entry]
                     if a:
-                        apply_impulse(body, (impulse[0] * a, impulse[1] * a), point)
+                        # a force, so that chipmunk adds it to the velocity after its position
+                        # update, as jax2d does; turned with the body at the step's pose (see
+                        # _end_of_step), as jax2d turns it
+                        angle = get_angle(body) + get_spin(body) * PHYSICS_DT
+                        cos, sin = math.cos(angle), math.sin(angle)
+                        centre = get_position(body)
+                        apply_force(body, (a * (cos * fx - sin * fy), a * (sin * fx + cos * fy)),
+                                    (centre.x + cos * px - sin * py, centre.y + sin * px + cos * py))
                 space_step(space, PHYSICS_DT)
             if self._motors or substep == substeps - 1:  # motors need fresh spins
                 self._io.read()

@@ -71,7 +71,7 @@ class ThrusterPlan:
     body: int  # dynamic-body index
     binding: int
     local_point: tuple[float, float]
-    local_impulse: tuple[float, float]  # impulse per unit action per physics step
+    local_force: tuple[float, float]  # force per unit action, in the body's frame
 
 
 @dataclass(frozen=True, eq=False)
@@ -185,11 +185,11 @@ def plan_scene(scene: Scene) -> ScenePlan:
             continue
         point = shape_offset[t.body] + _rot(shape_angle[t.body], t.anchor)
         direction = shape_angle[t.body] + t.rotation
-        impulse = t.power * THRUSTER_POWER * PHYSICS_DT
+        force = t.power * THRUSTER_POWER
         thrusters.append(ThrusterPlan(
             body=int(body_of_shape[t.body]), binding=t.binding,
             local_point=(float(point[0]), float(point[1])),
-            local_impulse=(impulse * math.cos(direction), impulse * math.sin(direction)),
+            local_force=(force * math.cos(direction), force * math.sin(direction)),
         ))
 
     return ScenePlan(

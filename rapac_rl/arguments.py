@@ -14,7 +14,7 @@ import math
 import os
 import re
 import sys
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from typing import NoReturn
 
 
@@ -103,3 +103,23 @@ def int_list(text: str) -> list[int]:
             raise argparse.ArgumentTypeError(f"the range {part.strip()!r} is empty; write low-high with low <= high")
         values += range(lo, hi + 1)
     return list(dict.fromkeys(values))
+
+
+def float_vector(size: int) -> Callable[[str], tuple[float, ...]]:
+    """An argparse type factory: ``float_vector(3)("1,0,-0.5")`` -> (1.0, 0.0, -0.5); any other count
+    of entries, or an entry that is not a finite number, is refused.
+
+    Examples:
+        >>> float_vector(2)("0.5, 1")
+        (0.5, 1.0)
+    """
+    def parse(text: str) -> tuple[float, ...]:
+        try:
+            values = tuple(float(v) for v in text.split(","))
+        except ValueError:
+            values = ()
+        if len(values) != size or not all(math.isfinite(v) for v in values):
+            raise argparse.ArgumentTypeError(f"expected {size} comma-separated numbers, got {text!r}")
+        return values
+
+    return parse

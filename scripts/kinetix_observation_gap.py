@@ -23,19 +23,9 @@ import sys
 import numpy as np
 import torch
 
-from rapac_rl.arguments import ArgumentParser, fail, positive_int
+from rapac_rl.arguments import ArgumentParser, fail, float_vector, positive_int
 
 MOVING = ("x", "y", "cos", "sin", "vx", "vy", "w")
-
-
-def parse_action(text: str) -> np.ndarray:
-    try:
-        values = [float(v) for v in text.split(",")]
-    except ValueError:
-        raise fail(f"--action: {text!r} is not 6 comma-separated numbers")
-    if len(values) != 6:
-        raise fail(f"--action: {text!r} has {len(values)} entries, not 6 (4 motors, 2 thrusters)")
-    return np.asarray(values, dtype=np.float32)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -43,7 +33,7 @@ def main(argv: list[str] | None = None) -> int:
 
     parser = ArgumentParser(prog="python scripts/kinetix_observation_gap.py", description=__doc__.split("\n\n")[0])
     parser.add_argument("level", choices=LEVELS, help="the Kinetix level")
-    parser.add_argument("--action", help="one action held throughout, 6 comma-separated numbers "
+    parser.add_argument("--action", type=float_vector(6), help="one action held throughout, 6 comma-separated numbers "
                                          "(default: uniform random in [-1, 1] every step)")
     parser.add_argument("--copies", type=positive_int, default=4, help="env copies, each its own "
                                                                        "random sequence (default: 4)")
@@ -59,7 +49,7 @@ def main(argv: list[str] | None = None) -> int:
     from rapac_rl.envs.kinetix.reference_env import ReferenceKinetixEnv
 
     n, steps = args.copies, max(args.marks)
-    held = None if args.action is None else parse_action(args.action)
+    held = None if args.action is None else np.asarray(args.action, dtype=np.float32)
     port = KinetixEnv(args.level, n, action_noise=0.0, seed=0)
     bodies = len(port.sim.plan.scene.bodies)
     if args.body is not None and not 0 <= args.body < bodies:
@@ -68,7 +58,7 @@ def main(argv: list[str] | None = None) -> int:
         raise fail("the reference venv is missing: run scripts/kinetix_reference_setup.sh first")
     reference = ReferenceKinetixEnv(args.level, n, action_noise=0.0, seed=0)
     rng = np.random.default_rng(args.seed)
-    how = f"--action {args.action}" if held is not None else f"random actions (seed {args.seed})"
+    how = f"--action {','.join(f'{v:g}' for v in held)}" if held is not None else f"random actions (seed {args.seed})"
     print(f"{args.level}: port - reference observation, {how}, {n} copies; max |gap| over bodies and copies (body)")
     try:
         td_port, td_reference = port.reset(), reference.reset()

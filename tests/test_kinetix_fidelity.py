@@ -104,13 +104,41 @@ def test_port_follows_the_reference_on_hard_lunar_lander(tmp_path):
 
 
 @pytest.mark.parametrize("argv, message", [
-    (["cartpole_thrust", "--action", "1,2"], "--action: '1,2' has 2 entries, not 6"),
-    (["cartpole_thrust", "--action", "a,b,c,d,e,f"], "--action: 'a,b,c,d,e,f' is not 6 comma-separated numbers"),
+    (["cartpole_thrust", "--action", "1,2"], "argument --action: expected 6 comma-separated numbers, got '1,2'"),
+    (["cartpole_thrust", "--action", "a,b,c,d,e,f"], "expected 6 comma-separated numbers, got 'a,b,c,d,e,f'"),
     (["cartpole_thrust", "--body", "9"], "--body: 9 is not a body of cartpole_thrust (0..8)"),
 ])
-def test_observation_gap_rejects_bad_input(argv, message):
-    with pytest.raises(SystemExit, match=re.escape(message)):
+def test_observation_gap_rejects_bad_input(argv, message, capsys):
+    with pytest.raises(SystemExit) as refused:
         load_script("kinetix_observation_gap").main(argv)
+    assert message in f"{refused.value.code} {capsys.readouterr().err}"
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["cartpole_thrust", "--action", "1,0,0,0,0,0"], "cartpole_thrust has no motors"),
+    (["car_launch", "--action", "1"], "argument --action: expected 6 comma-separated numbers, got '1'"),
+])
+def test_motor_law_probe_rejects_bad_input(argv, message, capsys):
+    with pytest.raises(SystemExit) as refused:
+        load_script("kinetix_motor_law_probe").main(argv)
+    assert message in f"{refused.value.code} {capsys.readouterr().err}"
+
+
+def test_overshooting_motors_land_where_the_kick_would():
+    """The probe's variant sets each motor to where Kinetix's capped kick would take the relative spin
+    (past the target when the kick is larger than the error), the port's own motor to the target."""
+    probe = load_script("kinetix_motor_law_probe")
+    action = np.zeros((1, 6))
+    action[0, :2] = (0.5, -0.5)
+    port, overshooting = SceneBatch("mjc_swimmer"), probe.OvershootingMotors("mjc_swimmer")
+    port.step(action, substeps=1)
+    overshooting.step(action, substeps=1)
+    targets = [m.target_speed * action[0, m.binding] for m in port.plan.motors]
+    mine = probe.relative_spins(port.plan, port.get_state())
+    kicked = probe.relative_spins(port.plan, overshooting.get_state())
+    assert np.allclose(mine, targets, atol=0.5)  # the port's motor stops at its target
+    # from rest a power-3 kick of 900 * 3 * dt * tanh(0.9) = 32 rad/s goes 23 rad/s past the target of 9
+    assert all(abs(k) > 3 * abs(t) and np.sign(k) == np.sign(t) for k, t in zip(kicked, targets)), kicked
 
 
 @pytest.mark.slow

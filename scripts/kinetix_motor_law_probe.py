@@ -1,0 +1,106 @@
+"""A probe of the port's motor law against the original Kinetix: the motors' relative spins, step by step.
+
+Kinetix kicks each motor's joint once per physics step, outside its solver, by
+``gain * tanh(0.1 e)`` (``e`` the relative spin's error), and the kick may overshoot the
+target. The port's motor (:class:`rapac_rl.envs.kinetix.batch.SceneBatch`) is a chipmunk
+``SimpleMotor`` capped at that impulse but stopping at the target. This probe runs a level
+from its start state under one held action in three simulators side by side: the port, the
+port with the motor driven to where Kinetix's kick would land (the same capped impulse,
+allowed to overshoot, still inside chipmunk's solver) and the reference. It prints every
+motor's relative spin ``w_b - w_a`` (rad/s) after each control step, and the largest
+revolute-joint gap of the overshooting variant, the reason the port stops at the target.
+
+It is a probe, not the port: the overshooting law lives only here until measured on policies.
+Needs the reference venv (``scripts/kinetix_reference_setup.sh``).
+
+Example (from a shell):
+    python scripts/kinetix_motor_law_probe.py car_launch --action 1,0,0,0,0,0 --steps 7
+"""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+from pymunk._chipmunk import lib as chipmunk
+
+from rapac_rl.arguments import ArgumentParser, fail, float_vector, positive_int
+from rapac_rl.envs.kinetix.batch import SceneBatch, pivot_gaps
+from rapac_rl.envs.kinetix.builder import PHYSICS_DT
+
+
+class OvershootingMotors(SceneBatch):
+    """The port with each motor driven to where Kinetix's kick lands, not to its target."""
+
+    def __init__(self, level: str, num_envs: int = 1) -> None:
+        super().__init__(level, num_envs)
+        moment = self.plan.dynamic_moment
+        inverse = np.append(np.where(moment > 0, 1.0 / np.where(moment > 0, moment, 1.0), 0.0), 0.0)
+        self._inverse_sum = inverse[self._motors.a] + inverse[self._motors.b]
+
+    def _drive_motors(self, action: np.ndarray) -> None:
+        records = self._records[:, self._rows]
+        _, max_force = self._motors.drive(records, action)
+        m = self._motors
+        w = np.concatenate([records[:, :, 5], np.zeros((records.shape[0], 1))], axis=1)
+        spin = w[:, m.b] - w[:, m.a]
+        error = spin - m.speed * action[:, m.binding]
+        lands = spin - np.sign(error) * max_force * PHYSICS_DT * self._inverse_sum
+        for handles, rates, forces in zip(self._motor_handles, (-lands).tolist(), max_force.tolist()):
+            for handle, r, f in zip(handles, rates, forces):
+                chipmunk.cpSimpleMotorSetRate(handle, r)
+                chipmunk.cpConstraintSetMaxForce(handle, f)
+
+
+def relative_spins(plan, state: np.ndarray) -> np.ndarray:
+    """``w_b - w_a`` of every motor, from physical states [N, D, 6] (copy 0)."""
+    w = np.append(state[0, :, 5], 0.0)
+    d = plan.num_dynamic
+    return np.asarray([w[m.b if m.b >= 0 else d] - w[m.a if m.a >= 0 else d] for m in plan.motors])
+
+
+def main(argv: list[str] | None = None) -> int:
+    from rapac_rl.envs.kinetix import LEVELS
+
+    parser = ArgumentParser(prog="python scripts/kinetix_motor_law_probe.py", description=__doc__.split("\n\n")[0])
+    parser.add_argument("level", choices=LEVELS, help="a Kinetix level with motors")
+    parser.add_argument("--action", type=float_vector(6), required=True,
+                        help="the action held throughout, 6 comma-separated numbers")
+    parser.add_argument("--steps", type=positive_int, default=7, help="control steps (default: 7)")
+    args = parser.parse_args(argv)
+    action = np.asarray([args.action])
+
+    from rapac_rl.envs.kinetix.reference import ReferenceKinetix, reference_available
+    from rapac_rl.envs.kinetix.reference_env import rigid_state
+    from rapac_rl.envs.kinetix.scene import load_scene
+
+    port, overshooting = SceneBatch(args.level), OvershootingMotors(args.level)
+    plan = port.plan
+    if not plan.motors:
+        raise fail(f"{args.level} has no motors")
+    if not reference_available():
+        raise fail("the reference venv is missing: run scripts/kinetix_reference_setup.sh first")
+    scene, gap = load_scene(args.level), 0.0
+    reference = ReferenceKinetix(args.level, 1)
+    print(f"{args.level}, --action {','.join(f'{v:g}' for v in args.action)}: w_b - w_a of motors "
+          + ", ".join(f"{k} (binding {m.binding}, target {m.target_speed * action[0, m.binding]:+.2f})"
+                      for k, m in enumerate(plan.motors)))
+    try:
+        for t in range(1, args.steps + 1):
+            port.step(action)
+            overshooting.step(action)
+            out = reference.step(action.astype(np.float32))
+            gaps = pivot_gaps(scene, overshooting.body_poses())[0]
+            gap = max(gap, float(gaps.max()) if gaps.size else 0.0)
+            rows = (("port", port.get_state()), ("overshooting", overshooting.get_state()),
+                    ("reference", rigid_state(plan, out)))
+            print(f"step {t:3d}  " + "  ".join(
+                f"{name} " + " ".join(f"{s:+7.2f}" for s in relative_spins(plan, state)) for name, state in rows))
+    finally:
+        reference.close()
+    print(f"largest revolute-joint gap of the overshooting variant: {gap:.3f} m")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

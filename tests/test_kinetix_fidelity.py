@@ -102,25 +102,19 @@ def test_port_follows_the_reference_on_hard_lunar_lander(tmp_path):
     assert result["ends"][0]["port"] == result["ends"][0]["reference"] == [25, "death"]
 
 
-
-@pytest.mark.parametrize("argv, message", [
-    (["cartpole_thrust", "--action", "1,2"], "argument --action: expected 6 comma-separated numbers, got '1,2'"),
-    (["cartpole_thrust", "--action", "a,b,c,d,e,f"], "expected 6 comma-separated numbers, got 'a,b,c,d,e,f'"),
-    (["cartpole_thrust", "--body", "9"], "--body: 9 is not a body of cartpole_thrust (0..8)"),
+@pytest.mark.parametrize("script, argv, message", [
+    ("kinetix_observation_gap", ["cartpole_thrust", "--action", "1,2"],
+     "argument --action: expected 6 comma-separated numbers, got '1,2'"),
+    ("kinetix_observation_gap", ["cartpole_thrust", "--action", "a,b,c,d,e,f"],
+     "expected 6 comma-separated numbers, got 'a,b,c,d,e,f'"),
+    ("kinetix_observation_gap", ["cartpole_thrust", "--body", "9"], "--body: 9 is not a body of cartpole_thrust (0..8)"),
+    ("kinetix_motor_law_probe", ["cartpole_thrust", "--action", "1,0,0,0,0,0"], "cartpole_thrust has no motors"),
+    ("kinetix_motor_law_probe", ["car_launch", "--action", "1"],
+     "argument --action: expected 6 comma-separated numbers, got '1'"),
 ])
-def test_observation_gap_rejects_bad_input(argv, message, capsys):
+def test_probes_reject_bad_input(script, argv, message, capsys):
     with pytest.raises(SystemExit) as refused:
-        load_script("kinetix_observation_gap").main(argv)
-    assert message in f"{refused.value.code} {capsys.readouterr().err}"
-
-
-@pytest.mark.parametrize("argv, message", [
-    (["cartpole_thrust", "--action", "1,0,0,0,0,0"], "cartpole_thrust has no motors"),
-    (["car_launch", "--action", "1"], "argument --action: expected 6 comma-separated numbers, got '1'"),
-])
-def test_motor_law_probe_rejects_bad_input(argv, message, capsys):
-    with pytest.raises(SystemExit) as refused:
-        load_script("kinetix_motor_law_probe").main(argv)
+        load_script(script).main(argv)
     assert message in f"{refused.value.code} {capsys.readouterr().err}"
 
 

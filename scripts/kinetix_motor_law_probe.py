@@ -9,12 +9,16 @@ port with the motor driven to where Kinetix's kick would land (the same capped i
 allowed to overshoot, still inside chipmunk's solver) and the reference. It prints every
 motor's relative spin ``w_b - w_a`` (rad/s) after each control step, and the largest
 revolute-joint gap of the overshooting variant, the reason the port stops at the target.
+With ``--drift``, it runs the fidelity comparison instead (``rapac_rl.envs.kinetix.fidelity``,
+random and held sequences) on the port and on the variant, and prints their drift from the
+reference side by side.
 
 It is a probe, not the port: the overshooting law lives only here until measured on policies.
 Needs the reference venv (``scripts/kinetix_reference_setup.sh``).
 
 Example (from a shell):
     python scripts/kinetix_motor_law_probe.py car_launch --action 1,0,0,0,0,0 --steps 7
+    python scripts/kinetix_motor_law_probe.py car_launch --drift --steps 50
 """
 
 from __future__ import annotations
@@ -59,16 +63,35 @@ def relative_spins(plan, state: np.ndarray) -> np.ndarray:
     return np.asarray([w[m.b if m.b >= 0 else d] - w[m.a if m.a >= 0 else d] for m in plan.motors])
 
 
+def print_drift(level: str, steps: int) -> int:
+    """The fidelity comparison's drift of the port and of the variant, at steps 5 and 25 (or ``steps``)."""
+    from rapac_rl.envs.kinetix.fidelity import action_sequences, compare_level
+
+    marks = tuple(sorted({min(5, steps), min(25, steps)}))
+    seqs = action_sequences(level, ["random", "held"], steps=steps)
+    print(f"{level}: position drift from the reference (m, max/mean over bodies and 4 sequences), {steps} steps")
+    for name, port in (("port", SceneBatch), ("overshooting", OvershootingMotors)):
+        result = compare_level(level, seqs, marks, port=port)
+        for kind in ("random", "held"):
+            drift = "  ".join(f"@{t} {d['position_max']:.3f}/{d['position_mean']:.3f}"
+                              for t, d in ((t, result[kind]["drift"][str(t)]) for t in marks))
+            print(f"  {name:12s} {kind:6s} {drift}  same end {result[kind]['same_end']}/{result[kind]['sequences']}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     from rapac_rl.envs.kinetix import LEVELS
 
     parser = ArgumentParser(prog="python scripts/kinetix_motor_law_probe.py", description=__doc__.split("\n\n")[0])
     parser.add_argument("level", choices=LEVELS, help="a Kinetix level with motors")
-    parser.add_argument("--action", type=float_vector(6), required=True,
-                        help="the action held throughout, 6 comma-separated numbers")
+    parser.add_argument("--action", type=float_vector(6),
+                        help="the action held throughout, 6 comma-separated numbers (needed without --drift)")
+    parser.add_argument("--drift", action="store_true",
+                        help="the fidelity comparison's drift (4 random and 4 held sequences) instead")
     parser.add_argument("--steps", type=positive_int, default=7, help="control steps (default: 7)")
     args = parser.parse_args(argv)
-    action = np.asarray([args.action])
+    if args.action is None and not args.drift:
+        parser.error("give --action A (6 comma-separated numbers) or --drift")
 
     from rapac_rl.envs.kinetix.reference import ReferenceKinetix, reference_available
     from rapac_rl.envs.kinetix.reference_env import rigid_state
@@ -80,6 +103,9 @@ def main(argv: list[str] | None = None) -> int:
         raise fail(f"{args.level} has no motors")
     if not reference_available():
         raise fail("the reference venv is missing: run scripts/kinetix_reference_setup.sh first")
+    if args.drift:
+        return print_drift(args.level, args.steps)
+    action = np.asarray([args.action])
     scene, gap = load_scene(args.level), 0.0
     reference = ReferenceKinetix(args.level, 1)
     print(f"{args.level}, --action {','.join(f'{v:g}' for v in args.action)}: w_b - w_a of motors "

@@ -111,6 +111,7 @@ def test_port_follows_the_reference_on_hard_lunar_lander(tmp_path):
     ("kinetix_motor_law_probe", ["cartpole_thrust", "--action", "1,0,0,0,0,0"], "cartpole_thrust has no motors"),
     ("kinetix_motor_law_probe", ["car_launch", "--action", "1"],
      "argument --action: expected 6 comma-separated numbers, got '1'"),
+    ("kinetix_motor_law_probe", ["car_launch"], "give --action A (6 comma-separated numbers) or --drift"),
 ])
 def test_probes_reject_bad_input(script, argv, message, capsys):
     with pytest.raises(SystemExit) as refused:

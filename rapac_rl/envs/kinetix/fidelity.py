@@ -83,8 +83,10 @@ def _end(step: int | None, reward: float, steps: int) -> list:
     return [step, "success" if reward > 0 else "death" if reward < 0 else "timeout"]
 
 
-def simulate(level: str, actions: np.ndarray, reference: ReferenceKinetix | None = None) -> dict:
-    """Runs ``actions`` [N, T, 6] in the port and in the reference from the start state.
+def simulate(level: str, actions: np.ndarray, reference: ReferenceKinetix | None = None,
+             port: type[SceneBatch] = SceneBatch) -> dict:
+    """Runs ``actions`` [N, T, 6] in the port (``port``: :class:`~.batch.SceneBatch` or a
+    variant of it to measure) and in the reference from the start state.
 
     Returns ``position`` {"port", "reference"} [N, T + 1, S, 2], ``angle`` [N, T + 1, S] (of
     the dynamic scene bodies, ``dynamic`` their scene indices) and ``end``
@@ -100,7 +102,7 @@ def simulate(level: str, actions: np.ndarray, reference: ReferenceKinetix | None
             if ref.num_envs != n:
                 raise ValueError(f"the reference worker has {ref.num_envs} copies, the actions {n} sequences")
             ref.load(level)
-        sim = SceneBatch(level, n)
+        sim = port(level, n)
         dynamic = sim.plan.dynamic_shapes
         poses = body_poses(sim.plan, sim.get_state())
         port_pos, port_ang = [poses["position"][:, dynamic]], [poses["angle"][:, dynamic]]
@@ -147,15 +149,15 @@ def drift(run: dict, lengths: np.ndarray, marks: tuple[int, ...]) -> dict[str, d
 
 
 def compare_level(level: str, seqs: ActionSequences, marks: tuple[int, ...] = MARKS,
-                  reference: ReferenceKinetix | None = None) -> dict:
+                  reference: ReferenceKinetix | None = None, port: type[SceneBatch] = SceneBatch) -> dict:
     """The fidelity record of one level: per sequence kind, the drift at ``marks``, each
     sequence's end in both simulators and how many ends agree (same kind at the same step).
 
-    All kinds run together, as one batch of sequences.
+    All kinds run together, as one batch of sequences, in ``port`` (see :func:`simulate`).
     """
     kinds = list(seqs)
     actions = np.concatenate([seqs[k] for k in kinds])
-    run = simulate(level, actions, reference)
+    run = simulate(level, actions, reference, port)
     out, first = {}, 0
     for kind in kinds:
         rows = slice(first, first + len(seqs[kind]))

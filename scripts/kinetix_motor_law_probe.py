@@ -26,11 +26,28 @@ from __future__ import annotations
 import sys
 
 import numpy as np
-from pymunk._chipmunk import lib as chipmunk
 
 from rapac_rl.arguments import ArgumentParser, fail, float_vector, positive_int
-from rapac_rl.envs.kinetix.batch import SceneBatch, pivot_gaps
+from rapac_rl.envs.kinetix.batch import SceneBatch, _MotorTable, pivot_gaps
 from rapac_rl.envs.kinetix.builder import PHYSICS_DT
+
+
+class _OvershootingTable(_MotorTable):
+    """The port's motor law with the rate set to where Kinetix's capped kick lands, not to the target."""
+
+    def __init__(self, plan) -> None:
+        super().__init__(plan)
+        moment = plan.dynamic_moment
+        inverse = np.append(np.where(moment > 0, 1.0 / np.where(moment > 0, moment, 1.0), 0.0), 0.0)
+        self.inverse_sum = inverse[self.a] + inverse[self.b]
+
+    def drive(self, records: np.ndarray, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        _, max_force = super().drive(records, action)
+        w = np.concatenate([records[:, :, 5], np.zeros((records.shape[0], 1))], axis=1)
+        spin = w[:, self.b] - w[:, self.a]
+        error = spin - self.speed * action[:, self.binding]
+        lands = spin - np.sign(error) * max_force * PHYSICS_DT * self.inverse_sum
+        return -lands, max_force
 
 
 class OvershootingMotors(SceneBatch):
@@ -38,22 +55,7 @@ class OvershootingMotors(SceneBatch):
 
     def __init__(self, level: str, num_envs: int = 1) -> None:
         super().__init__(level, num_envs)
-        moment = self.plan.dynamic_moment
-        inverse = np.append(np.where(moment > 0, 1.0 / np.where(moment > 0, moment, 1.0), 0.0), 0.0)
-        self._inverse_sum = inverse[self._motors.a] + inverse[self._motors.b]
-
-    def _drive_motors(self, action: np.ndarray) -> None:
-        records = self._records[:, self._rows]
-        _, max_force = self._motors.drive(records, action)
-        m = self._motors
-        w = np.concatenate([records[:, :, 5], np.zeros((records.shape[0], 1))], axis=1)
-        spin = w[:, m.b] - w[:, m.a]
-        error = spin - m.speed * action[:, m.binding]
-        lands = spin - np.sign(error) * max_force * PHYSICS_DT * self._inverse_sum
-        for handles, rates, forces in zip(self._motor_handles, (-lands).tolist(), max_force.tolist()):
-            for handle, r, f in zip(handles, rates, forces):
-                chipmunk.cpSimpleMotorSetRate(handle, r)
-                chipmunk.cpConstraintSetMaxForce(handle, f)
+        self._motors = _OvershootingTable(self.plan)
 
 
 def relative_spins(plan, state: np.ndarray) -> np.ndarray:

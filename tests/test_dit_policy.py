@@ -93,6 +93,9 @@ def test_named_sizes_spec_round_trip_and_paper_counts():
     assert (cpu.schedule.sampler, cpu.schedule.inference_steps) == ("ddim", 10)
     assert sum(p.numel() for p in paper.net.parameters()) == 8_968_455
     assert sum(p.numel() for p in cpu.net.parameters()) < 1.3e6
+    medium = DiffusionPolicy.named("medium", obs_dim=23, action_dim=7)
+    assert (medium.schedule.sampler, medium.schedule.inference_steps) == ("ddim", 10)
+    assert sum(p.numel() for p in medium.net.parameters()) == 3_868_231
     report = RAPACActor(paper, RAPACConfig(max_delay=7)).parameter_report()
     assert report["lora"] == 807_504  # the paper: 805K on Can / Square
     assert report["encoder"] == (8 * 256 + 256) + (256 * 256 + 256) + 7 * 256

@@ -133,15 +133,15 @@ def test_mismatched_resume_and_demos_are_refused(tmp_path):
             main([method, *common(demos, tmp_path / method, 4, "--base", str(tmp_path / "longer" / "final.pt"))])
 
 
-def test_the_medium_mixer_trains_and_a_size_its_policy_lacks_is_refused(tmp_path, capsys):
+def test_the_medium_sizes_train_for_both_policies(tmp_path, capsys):
     demos = write_synthetic_demos(tmp_path / "demos", episodes=4)
     assert main(["base", *common(demos, tmp_path / "medium", 2, "--size", "medium")]) == 0
     assert "flow mixer 'medium', " in capsys.readouterr().out
     assert read_checkpoint(tmp_path / "medium" / "final.pt")["spec"]["net"]["channels"] == 128
-    with pytest.raises(SystemExit) as refused:
-        main(["base", *common(demos, tmp_path / "dit", 2, "--size", "medium", "--policy", "dit")])
-    assert refused.value.code == 2
-    assert "--size medium does not exist for --policy dit; known: cpu, paper" in capsys.readouterr().err
+    assert main(["base", *common(demos, tmp_path / "dit", 2, "--size", "medium", "--policy", "dit")]) == 0
+    assert "diffusion transformer 'medium' (DDIM, 10 steps), " in capsys.readouterr().out
+    net = read_checkpoint(tmp_path / "dit" / "final.pt")["spec"]["net"]
+    assert (net["n_layer"], net["n_emb"]) == (6, 192)
 
 
 def test_init_continues_a_base_from_its_exported_weights(tmp_path, capsys):

@@ -154,7 +154,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--size", choices=("cpu", "medium", "paper"),
                         help="base: model size; 'paper' is RTC's 4 x 256 mixer (about 3M parameters) or Diffusion "
                         "Policy's 8 x 256 transformer with 100 DDPM steps (cpu: 4 x 128, 10 DDIM steps); "
-                        "'medium' (flow mixers only) is the 4-block mixer at 128 channels (about 0.76M); default: the task's "
+                        "'medium' is the 4-block mixer at 128 channels (about 0.76M) or a 6 x 192 transformer with "
+                        "10 DDIM steps (about 3.9M); default: the task's "
                         "(python -m rapac_rl.cli.profile TASK base_size)")
     parser.add_argument("--quaternion-features", action=argparse.BooleanOptionalAction,
                         help="base (diffusion transformer on RoboMimic): normalize the observation's quaternions "
@@ -232,13 +233,6 @@ def resolve_config(args: argparse.Namespace) -> TrainConfig:
                 "quaternion_features": family.quaternion_features if "quaternion_features" in training.options else None}
     given = {f.name: getattr(args, f.name) for f in fields(TrainConfig) if f.name not in ("method", "variant")}
     resolved = {k: defaults[k] if v is None and k in defaults else v for k, v in given.items()}
-    if not training.needs_base:
-        from rapac_rl.policies import DIT_SIZES, MIXER_SIZES
-
-        sizes = DIT_SIZES if resolved["policy"] == "dit" else MIXER_SIZES
-        if resolved["size"] not in sizes:
-            raise ValueError(f"--size {resolved['size']} does not exist for --policy {resolved['policy']}; "
-                             f"known: {', '.join(sorted(sizes))}")
     if resolved["min_delay"]:
         if training.fixed.get("variant") == "lora":
             raise ValueError(f"--min-delay {resolved['min_delay']}: {name} trains on request-aligned targets, "

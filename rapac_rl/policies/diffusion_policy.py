@@ -28,6 +28,7 @@ SAMPLERS = ("ddpm", "ddim")
 #: The sampler of each named size: DDIM with 10 steps on a CPU, DDPM with 100 as in the paper.
 SIZE_SAMPLERS: dict[str, dict[str, Any]] = {
     "cpu": {"sampler": "ddim", "inference_steps": 10},
+    "medium": {"sampler": "ddim", "inference_steps": 10},
     "paper": {"sampler": "ddpm", "inference_steps": 100},
 }
 

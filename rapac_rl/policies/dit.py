@@ -17,9 +17,12 @@ from torch import nn
 from torch.nn import functional as F
 
 #: Named sizes: "cpu" trains on a laptop core; "paper" is Diffusion Policy's transformer
-#: (8 layers, 4 heads, 256-d embeddings), the size of the paper's RoboMimic base.
+#: (8 layers, 4 heads, 256-d embeddings), the size of the paper's RoboMimic base; "medium"
+#: (6 layers, 192-d, about 3.9M parameters on Square) costs about 2.5 times "cpu" per training
+#: step on a CPU core, "paper" about 6 times.
 DIT_SIZES: dict[str, dict[str, int]] = {
     "cpu": {"n_layer": 4, "n_head": 4, "n_emb": 128},
+    "medium": {"n_layer": 6, "n_head": 4, "n_emb": 192},
     "paper": {"n_layer": 8, "n_head": 4, "n_emb": 256},
 }
 
@@ -51,7 +54,7 @@ class DiTConfig:
 
     @classmethod
     def named(cls, size: str, **fields) -> DiTConfig:
-        """The config of a named size (``"cpu"`` or ``"paper"``), with ``fields`` set."""
+        """The config of a named size (a key of :data:`DIT_SIZES`), with ``fields`` set."""
         if size not in DIT_SIZES:
             raise ValueError(f"unknown model size {size!r}; known: {sorted(DIT_SIZES)}")
         return cls(**{**DIT_SIZES[size], **fields})

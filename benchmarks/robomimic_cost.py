@@ -14,7 +14,7 @@ their own, torchrl's ``ParallelEnv``) and as it runs now (``--workers`` collecto
 processes, each stepping its copies in turn in-process, ``SerialEnv``), one after the
 other in this run.
 
-``train``: one optimizer step of the base (the ``cpu``-size diffusion transformer) on the
+``train``: one optimizer step of the base (the diffusion transformer of each ``--sizes``) on the
 task's demonstrations, split into drawing the batch from the replay buffer, the loss's
 forward pass, the backward pass, the AdamW step and the EMA update, at a few batch sizes
 and torch thread counts; with ``--base CHECKPOINT``, also the step of RAPAC-DP's pathway on
@@ -23,6 +23,8 @@ that base (its trainable parameters only, the pending slots drawn as in training
     python benchmarks/robomimic_cost.py profile --task can --episodes 10
     python benchmarks/robomimic_cost.py compare --task can --episodes 50
     python benchmarks/robomimic_cost.py train --task can --demos data/robomimic/can.hdf5
+    python benchmarks/robomimic_cost.py train --task square --demos data/robomimic/square.hdf5 \
+        --sizes cpu,medium,paper --batch-sizes 128 --threads 1
     python benchmarks/robomimic_cost.py train --task can --demos data/robomimic/can.hdf5 \
         --base pretrained/robomimic_can/seed0/base/final.pt
 
@@ -128,16 +130,15 @@ def compare(args) -> None:
     print(f"speed-up {before / after:.2f}x; {args.episodes} episodes per cell")
 
 
-def train_setup(args, kind: str, demos, batch_size: int, generator):
+def train_setup(args, kind: str, size: str, demos, batch_size: int, generator):
     """(job, config) of the timed step, built as ``python -m rapac_rl.train`` builds it: the
-    base's, or RAPAC-DP's pathway on ``--base``, with the task profile's recipe at ``batch_size``."""
+    base's at ``size``, or RAPAC-DP's pathway on ``--base``, with the task profile's recipe at ``batch_size``."""
     from rapac_rl.cli.train import build_parser, resolve_config
     from rapac_rl.methods import trainings
 
     argv = ["base" if kind == "base" else "rapac", "--task", f"robomimic/{args.task}", "--demos", args.demos,
             "--out", "unused", "--batch-size", str(batch_size)]
-    if kind == "pathway":
-        argv += ["--base", args.base]
+    argv += ["--base", args.base] if kind == "pathway" else ["--size", size]
     config = resolve_config(build_parser().parse_args(argv))
     return trainings()[config.method].job(config, demos, generator), config
 
@@ -149,15 +150,15 @@ def train(args) -> None:
     from rapac_rl.policies.ema import EMA
 
     demos, _ = load_task_demos(args.demos)
-    kinds = ["base"] if args.base is None else ["base", "pathway"]
-    print(f"robomimic/{args.task}: base = a fresh 'cpu' base, pathway = RAPAC-DP's on {args.base}; "
+    kinds = [("base", size) for size in args.sizes] + ([] if args.base is None else [("pathway", "-")])
+    print(f"robomimic/{args.task}: base = a fresh base of the size, pathway = RAPAC-DP's on {args.base}; "
           f"{demos.shape[0]:,} demo steps; seconds per step, median of {args.steps}")
     columns = ("sample", "forward", "backward", "AdamW", "EMA")
-    print(f"{'kind':>8s}{'threads':>8s}{'batch':>8s}" + "".join(f"{name:>9s}" for name in (*columns, "step")))
-    for kind, threads, batch_size in itertools.product(kinds, args.threads, args.batch_sizes):
+    print(f"{'kind':>8s}{'size':>8s}{'threads':>8s}{'batch':>8s}" + "".join(f"{name:>9s}" for name in (*columns, "step")))
+    for (kind, size), threads, batch_size in itertools.product(kinds, args.threads, args.batch_sizes):
         torch.set_num_threads(threads)
         generator = torch.Generator().manual_seed(0)
-        job, config = train_setup(args, kind, demos, batch_size, generator)
+        job, config = train_setup(args, kind, size, demos, batch_size, generator)
         optimizer = torch.optim.AdamW(job.params, lr=config.lr, weight_decay=config.weight_decay)
         ema = EMA(job.params)
         parts = {name: [] for name in columns}
@@ -178,7 +179,7 @@ def train(args) -> None:
                 for name, start, end in zip(parts, clock, clock[1:]):
                     parts[name].append(end - start)
         median = {name: sorted(t)[len(t) // 2] for name, t in parts.items()}
-        print(f"{kind:>8s}{threads:8d}{batch_size:8d}" + "".join(f"{median[n]:9.3f}" for n in columns)
+        print(f"{kind:>8s}{size:>8s}{threads:8d}{batch_size:8d}" + "".join(f"{median[n]:9.3f}" for n in columns)
               + f"{sum(median.values()):9.3f}", flush=True)
 
 
@@ -196,6 +197,8 @@ def main() -> None:
     parser.add_argument("--demos", help="train: the task's demonstrations (HDF5)")
     parser.add_argument("--base", help="train: also time RAPAC-DP's pathway step on this base checkpoint")
     parser.add_argument("--steps", type=int, default=10, help="train: timed steps per setting (default: %(default)s)")
+    parser.add_argument("--sizes", type=lambda t: t.split(","), default=["cpu"],
+                        help="train: the bases' sizes, comma-separated (default: cpu)")
     parser.add_argument("--batch-sizes", type=lambda t: [int(b) for b in t.split(",")], default=[128, 256],
                         help="train: comma-separated (default: 128,256)")
     parser.add_argument("--threads", type=lambda t: [int(b) for b in t.split(",")], default=[1, 2],
@@ -206,6 +209,11 @@ def main() -> None:
     args.checkpoints = Path(args.checkpoints)
     if args.mode == "train" and not args.demos:
         parser.error("train needs --demos")
+    from rapac_rl.policies import DIT_SIZES
+
+    unknown = [size for size in args.sizes if size not in DIT_SIZES]
+    if unknown:
+        parser.error(f"--sizes {','.join(unknown)}: no such diffusion-transformer size; known: {', '.join(DIT_SIZES)}")
     {"profile": profile, "compare": compare, "train": train}[args.mode](args)
 
 

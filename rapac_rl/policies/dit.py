@@ -18,8 +18,8 @@ from torch.nn import functional as F
 
 #: Named sizes: "cpu" trains on a laptop core; "paper" is Diffusion Policy's transformer
 #: (8 layers, 4 heads, 256-d embeddings), the size of the paper's RoboMimic base; "medium"
-#: (6 layers, 192-d, about 3.9M parameters on Square) costs about 2.5 times "cpu" per training
-#: step on a CPU core, "paper" about 6 times.
+#: (6 layers, 192-d, about 3.9M parameters on Square) costs 2.7 times "cpu" per training step
+#: on a CPU core, "paper" 5.4 times (docs/benchmarks.md, "The diffusion transformer's sizes").
 DIT_SIZES: dict[str, dict[str, int]] = {
     "cpu": {"n_layer": 4, "n_head": 4, "n_emb": 128},
     "medium": {"n_layer": 6, "n_head": 4, "n_emb": 192},

@@ -17,7 +17,7 @@ from rapac_rl.atomic_files import atomic_write, write_json_atomic
 from rapac_rl.extras import extra_required
 
 
-PROTOCOL = 5
+PROTOCOL = 6
 """The version of the evaluation protocol: how a cell's episodes run beyond what its settings say.
 
 1 (records without a ``protocol`` entry): the collector reset its envs before seeding them, so
@@ -31,7 +31,9 @@ the pose the physics step starts from (they used the pose one position update be
 changes the five levels with limited motors. 5: the Kinetix thrusters push with a force that enters
 the velocity after chipmunk's position update, turned with the body at the step's pose (they were an
 impulse before the step, which moved the body a position update early), which changes the four
-levels with thrusters. Raise it with every change that alters the
+levels with thrusters. 6: the Kinetix motors' axial mass is the jointed shape's own inertia, not its
+welded body's, and a level file's revolute gaps are closed at the start as jax2d's first physics
+step closes them, which changes the four levels with a motor on a welded shape or a stored gap. Raise it with every change that alters the
 numbers the same settings give (executor, rollouts, simulators, policies' sampling), and say
 in :data:`CHANGED_BY` on which tasks it does.
 """
@@ -40,6 +42,8 @@ CHANGED_BY = {2: ("gym/", "robomimic/"), 3: ("kinetix/",),
               4: tuple(f"kinetix/{level}" for level in ("grasp_easy", "catapult", "mjc_half_cheetah",
                                                         "mjc_swimmer", "mjc_walker")),
               5: tuple(f"kinetix/{level}" for level in ("cartpole_thrust", "hard_lunar_lander", "chain_lander",
+                                                        "catcher_v3")),
+              6: tuple(f"kinetix/{level}" for level in ("mjc_half_cheetah", "mjc_walker", "h17_unicycle",
                                                         "catcher_v3"))}
 """Per protocol, the task prefixes on which it gives other numbers than the protocol before it."""
 

@@ -383,3 +383,28 @@ def test_protocol_5_keeps_the_kinetix_cells_of_levels_without_thrusters():
         assert same_numbers(f"kinetix/{level}", 4, 5) is not thrusted, level
     assert same_numbers("robomimic/can", 2, 5) and same_numbers("kinetix/h17_unicycle", 3, 5)
     assert not same_numbers("kinetix/grasp_easy", 3, 5)
+
+
+def test_protocol_6_keeps_the_kinetix_cells_of_levels_without_welded_motors_or_start_gaps():
+    """Fixes 7 and 8 (protocol 6) change only the levels with a motor on a welded shape or a
+    revolute gap in their file's start state."""
+    import numpy as np
+
+    from rapac_rl.envs.kinetix import LEVELS
+    from rapac_rl.envs.kinetix.batch import pivot_gaps
+    from rapac_rl.envs.kinetix.builder import START_GAP_TOLERANCE, plan_scene
+    from rapac_rl.envs.kinetix.scene import load_scene
+    from rapac_rl.results import same_numbers
+
+    for level in LEVELS:
+        scene = load_scene(level)
+        plan = plan_scene(scene)
+        welded = any(j.motor is not None and plan.body_of_shape[i] >= 0
+                     and len(plan.dynamic_members[plan.body_of_shape[i]]) > 1
+                     for j in scene.joints for i in (j.a, j.b))
+        stored = {"position": np.array([[b.position for b in scene.bodies]]),
+                  "angle": np.array([[b.rotation for b in scene.bodies]])}
+        gaps = pivot_gaps(scene, stored)
+        gapped = gaps.size > 0 and gaps.max() >= START_GAP_TOLERANCE
+        assert same_numbers(f"kinetix/{level}", 5, 6) is not (welded or gapped), level
+    assert same_numbers("kinetix/mjc_swimmer", 4, 6) and not same_numbers("kinetix/h17_unicycle", 3, 6)

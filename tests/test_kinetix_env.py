@@ -249,6 +249,41 @@ def test_motors_held_at_their_limits_come_to_rest():
     assert moved < 0.005, f"the held swimmer moved {moved:.3f} m"
 
 
+def test_start_pivot_gaps_are_closed_as_jax2d_closes_them():
+    """catcher_v3's file stores its arm 0.14 m off its floor pivot (and its cup 0.05 m off the arm);
+    jax2d closes both within its first physics step. The port starts with them closed and the arm
+    at rest where the reference's is after one control step of zero actions, (1.98384, 1.05435)
+    (scripts/kinetix_observation_gap.py catcher_v3 --action 0,0,0,0,0,0 --marks 1 --body 4).
+    Chipmunk's pivot pulled the arm in with a bias velocity instead: it rose at 0.76 m/s after that
+    step and took 25 to settle. Every other level's gaps are its file's float32 rounding, and those
+    levels start at their stored poses."""
+    for level in LEVELS:
+        scene, sim = load_scene(level), SceneBatch(level)
+        gaps = pivot_gaps(scene, sim.body_poses())
+        assert gaps.size == 0 or gaps.max() < 1e-6, f"{level}: a start pivot is {gaps.max():.3g} m apart"
+        if level != "catcher_v3":
+            stored = np.array([b.position for b in scene.bodies])
+            np.testing.assert_allclose(sim.body_poses()["position"][0], stored, atol=1e-12, err_msg=level)
+    sim = SceneBatch("catcher_v3")
+    sim.step(np.zeros((1, 6)))
+    poses = sim.body_poses()
+    np.testing.assert_allclose(poses["position"][0, 4], (1.98384, 1.05435), atol=1e-3)
+    assert np.abs(poses["velocity"][0, 4]).max() < 0.01
+
+
+def test_a_welded_arm_motor_spins_it_as_in_the_reference():
+    """One control step of full motor from rest spins catcher_v3's arm (two welded shapes, merged
+    into one body here) at the original Kinetix's -0.5418 rad/s (scripts/kinetix_observation_gap.py
+    catcher_v3 --action 1,0,0,0,0,0 --marks 1 --body 4). jax2d's motor kicks the jointed shape with
+    that shape's own inertia as its axial mass; with the merged arm's, 4.5 times larger, the port
+    spun it at -2.32 rad/s."""
+    sim = SceneBatch("catcher_v3")
+    action = np.zeros((1, 6))
+    action[0, 0] = 1.0
+    sim.step(action)
+    assert sim.body_poses()["angular_velocity"][0, 4] == pytest.approx(-0.5418, rel=0.01)
+
+
 def test_thrust_enters_the_position_after_the_velocity():
     """Two physics steps of thrust from rest move the lander by 1.5 times its thrust-gained speed
     times dt beyond free fall, jax2d's order (v += a dt, then x += v dt: 3 a dt^2 against 2 a dt).

@@ -149,6 +149,17 @@ def test_thrust_moves_the_cart_as_in_the_reference(capsys):
 
 @pytest.mark.slow
 @needs_reference
+def test_welded_arm_moves_as_in_the_reference(capsys):
+    """Two control steps of full arm motor from rest on catcher_v3: the port's observation equals the
+    reference's to 0.03 (before fixes 7 and 8 the arm spun 1.8 rad/s faster and started 0.14 m low)."""
+    load_script("kinetix_observation_gap").main(["catcher_v3", "--action", "1,0,0,0,0,0", "--marks", "1", "2"])
+    for line in (row for row in capsys.readouterr().out.splitlines() if row.startswith("step")):
+        gaps = [float(v) for v in re.findall(r" (\d+\.\d+) \(", line)]
+        assert len(gaps) == 7 and max(gaps) < 0.03, line
+
+
+@pytest.mark.slow
+@needs_reference
 def test_port_follows_the_reference_when_motors_hold_their_limits():
     """Held actions push mjc_swimmer's joints into their limits: the swimmer then lies still in both
     (before fix 5 the port's fade at a stale pose made it hop, 0.16 m off the reference by step 100)."""

@@ -60,15 +60,15 @@ def test_a_seed_shows_its_committed_base_else_the_last_written_and_seed_0_needs_
 
 
 def test_a_protocol_counts_the_older_cells_it_gives_the_same_numbers(tmp_path):
-    """Protocol 4 (the motors' fade) changed catapult, not h17_unicycle: their protocol-3 cells show
-    at protocol 4 on h17_unicycle only, and --protocol 3 shows both."""
+    """Protocol 4 (the motors' fade) changed catapult, and no protocol since has changed car_launch:
+    their protocol-3 cells show at the current protocol on car_launch only, and --protocol 3 shows both."""
     shown = {}
-    for level in ("catapult", "h17_unicycle"):
+    for level in ("catapult", "car_launch"):
         base = committed_base(tmp_path, level, 0)
         rows = [record(level, "naive", 0, 0, 0.5, base, protocol=3), record(level, "naive", 0, 0, 0.6, base, protocol=2)]
         shown[level] = [[r["success_rate"] for r in level_records(rows, f"kinetix/{level}", 100, tmp_path, p)[0]]
                         for p in (None, 3)]
-    assert shown == {"catapult": [[], [0.5]], "h17_unicycle": [[0.5], [0.5]]}
+    assert shown == {"catapult": [[], [0.5]], "car_launch": [[0.5], [0.5]]}
 
 
 def levels(rapac0: float, rapac4: float, naive0: float = 0.9, seeds: int = 3, bypass4: float | None = None) -> dict:

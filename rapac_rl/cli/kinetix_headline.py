@@ -186,7 +186,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--protocol", type=protocol_version, default=None,
                         help="show the cells whose numbers are those of this evaluation protocol, 3.."
                              f"{PROTOCOL} (default: the current, {PROTOCOL}); 3 is the port before fix 5, "
-                             "the motors' fade, 4 before fix 6, the thrust (docs/kinetix.md)")
+                             "the motors' fade, 4 before fix 6, the thrust, 5 before fixes 7 and 8, the start "
+                             "gaps and the motors' axial mass (docs/kinetix.md)")
     return parser
 
 

@@ -40,6 +40,8 @@ MOTOR_POWER = 900.0
 MOTOR_DECAY = 0.1
 MOTOR_LIMIT_TAPER = 0.1  # rad: the motor fades within this distance of a joint limit
 THRUSTER_POWER = 10.0
+JOINT_POSITION_CORRECTION = 0.7  # jax2d's share of a revolute gap closed per solver iteration
+START_GAP_TOLERANCE = 1e-4  # m; the level files' float32 anchors leave start gaps below 1e-6
 MAX_VELOCITY = 100.0  # Kinetix clips each velocity component to +-100 m/s
 MAX_ANGULAR_VELOCITY = 50.0  # and angular velocities to +-50 rad/s
 
@@ -84,7 +86,9 @@ class ScenePlan:
             category ``1 << i``): collision modes, joints and the level's exceptions.
         shape_offset: [S, 2] position of each scene body in its rigid body's frame (world
             frame for static ones); ``shape_angle``: [S] its rotation offset.
-        dynamic_pose: [D, 3] start pose (x, y, angle) of each dynamic rigid body.
+        dynamic_pose: [D, 3] start pose (x, y, angle) of each dynamic rigid body, with the level
+            file's revolute gaps closed as jax2d's first physics step closes them
+            (:func:`_close_start_gaps`).
     """
 
     scene: Scene
@@ -118,6 +122,51 @@ class ScenePlan:
     def dynamic_shape_turn(self) -> np.ndarray:
         """exp(i * rotation offset) of :attr:`dynamic_shapes` in their rigid body."""
         return np.exp(1j * self.shape_angle[self.dynamic_shapes])
+
+
+def _local_anchor(shape_offset: np.ndarray, shape_angle: np.ndarray, shape: int, anchor) -> np.ndarray:
+    """A joint anchor on scene body ``shape`` in its rigid body's frame (the world's for static ones)."""
+    return shape_offset[shape] + _rot(shape_angle[shape], anchor)
+
+
+def _close_start_gaps(scene: Scene, body_of_shape: np.ndarray, shape_offset: np.ndarray,
+                      shape_angle: np.ndarray, poses: np.ndarray, masses: np.ndarray) -> np.ndarray:
+    """The start poses [D, 3] with every revolute joint's gap closed, as jax2d closes it.
+
+    jax2d moves the two bodies of a revolute joint towards each other by 0.7 of their anchors'
+    gap per solver iteration, shared by inverse mass and without turning them, so a gap stored
+    in a level file (catcher_v3's arm starts 0.14 m off its floor pivot) is gone within the
+    first physics step. Chipmunk's pivot closes it with a bias velocity instead, which stays in
+    the bodies' velocities: catcher_v3's arm rose at up to 0.98 m/s after one control step, and took
+    25 to settle, where the reference's is at rest. Iterating jax2d's correction to convergence
+    gives its translations (unique for the levels' joint trees). Levels whose gaps are only the
+    files' rounding (below :data:`START_GAP_TOLERANCE`) keep their stored poses bit for bit.
+    """
+    joints = [(body_of_shape[j.a], body_of_shape[j.b],
+               _local_anchor(shape_offset, shape_angle, j.a, j.anchor_a),
+               _local_anchor(shape_offset, shape_angle, j.b, j.anchor_b))
+              for j in scene.joints if not j.fixed and body_of_shape[j.a] != body_of_shape[j.b]]
+    inverse_mass = np.append(1.0 / masses, 0.0)  # index -1: static
+    position = np.vstack([poses[:, :2], np.zeros((1, 2))])
+    turn = [np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]]) for a in poses[:, 2]]
+    turn.append(np.eye(2))
+
+    def gap(a: int, b: int, anchor_a: np.ndarray, anchor_b: np.ndarray) -> np.ndarray:
+        return position[b] + turn[b] @ anchor_b - position[a] - turn[a] @ anchor_a
+
+    if not joints or max(np.linalg.norm(gap(*j)) for j in joints) < START_GAP_TOLERANCE:
+        return poses
+    for _ in range(1000):
+        for a, b, anchor_a, anchor_b in joints:
+            share = JOINT_POSITION_CORRECTION * gap(a, b, anchor_a, anchor_b) / (inverse_mass[a] + inverse_mass[b])
+            position[a] += share * inverse_mass[a]
+            position[b] -= share * inverse_mass[b]
+        position[-1] = 0.0
+        if max(np.linalg.norm(gap(*j)) for j in joints) < 1e-12:
+            break
+    closed = poses.copy()
+    closed[:, :2] = position[:-1]
+    return closed
 
 
 def _collision_masks(scene: Scene) -> np.ndarray:
@@ -164,7 +213,9 @@ def plan_scene(scene: Scene) -> ScenePlan:
     moments_arr = np.asarray(moments, dtype=np.float64)
 
     def inv_inertia(i: int) -> float:
-        return 0.0 if body_of_shape[i] < 0 else 1.0 / moments_arr[body_of_shape[i]]
+        # jax2d's motor kicks the jointed shape alone, with that shape's own inertia as its axial
+        # mass; the weld then shares the spin with the rest of its rigid body
+        return 0.0 if body_of_shape[i] < 0 else 1.0 / scene.bodies[i].inertia
 
     motors = []
     for j in scene.joints:
@@ -192,6 +243,8 @@ def plan_scene(scene: Scene) -> ScenePlan:
             local_force=(force * math.cos(direction), force * math.sin(direction)),
         ))
 
+    dynamic_pose = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
+    dynamic_mass = np.asarray(masses, dtype=np.float64)
     return ScenePlan(
         scene=scene,
         body_of_shape=body_of_shape,
@@ -199,8 +252,9 @@ def plan_scene(scene: Scene) -> ScenePlan:
         shape_angle=shape_angle,
         collision_mask=_collision_masks(scene),
         dynamic_members=tuple(dyn_members),
-        dynamic_pose=np.asarray(poses, dtype=np.float64).reshape(-1, 3),
-        dynamic_mass=np.asarray(masses, dtype=np.float64),
+        dynamic_pose=_close_start_gaps(scene, body_of_shape, shape_offset, shape_angle, dynamic_pose,
+                                       dynamic_mass),
+        dynamic_mass=dynamic_mass,
         dynamic_moment=moments_arr,
         motors=tuple(motors),
         thrusters=tuple(thrusters),
@@ -320,8 +374,8 @@ def build_space(plan: ScenePlan, contacts: np.ndarray | None = None) -> BuiltSpa
         a, b = body_of(j.a), body_of(j.b)
         if j.fixed or a is b:
             continue
-        anchor_a = plan.shape_offset[j.a] + _rot(plan.shape_angle[j.a], j.anchor_a)
-        anchor_b = plan.shape_offset[j.b] + _rot(plan.shape_angle[j.b], j.anchor_b)
+        anchor_a = _local_anchor(plan.shape_offset, plan.shape_angle, j.a, j.anchor_a)
+        anchor_b = _local_anchor(plan.shape_offset, plan.shape_angle, j.b, j.anchor_b)
         constraints = [pymunk.PivotJoint(a, b, tuple(anchor_a), tuple(anchor_b))]
         if j.limits is not None:
             offset = plan.shape_angle[j.b] - plan.shape_angle[j.a] - j.rotation

@@ -148,11 +148,10 @@ def _close_start_gaps(scene: Scene, body_of_shape: np.ndarray, shape_offset: np.
               for j in scene.joints if not j.fixed and body_of_shape[j.a] != body_of_shape[j.b]]
     inverse_mass = np.append(1.0 / masses, 0.0)  # index -1: static
     position = np.vstack([poses[:, :2], np.zeros((1, 2))])
-    turn = [np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]]) for a in poses[:, 2]]
-    turn.append(np.eye(2))
+    angle = np.append(poses[:, 2], 0.0)
 
     def gap(a: int, b: int, anchor_a: np.ndarray, anchor_b: np.ndarray) -> np.ndarray:
-        return position[b] + turn[b] @ anchor_b - position[a] - turn[a] @ anchor_a
+        return position[b] + _rot(angle[b], anchor_b) - position[a] - _rot(angle[a], anchor_a)
 
     if not joints or max(np.linalg.norm(gap(*j)) for j in joints) < START_GAP_TOLERANCE:
         return poses

@@ -167,7 +167,8 @@ ROBOMIMIC = TaskProfile(
     quaternion_features=True,
     demos=DemoSource(root="data/robomimic", suffix=".hdf5", episodes=200, expert_workers=None, replay_workers=2),
     sweep=Sweep(episodes=50, num_envs=5, workers=2, export_to="pretrained",
-                base_bar=(("robomimic/can", 0.8), ("robomimic/square", 0.8), ("robomimic/transport", 0.6))),
+                base_bar=(("robomimic/can", 0.8), ("robomimic/square", 0.8), ("robomimic/transport", 0.6),
+                          ("robomimic/can_abs", 0.8), ("robomimic/square_abs", 0.8), ("robomimic/transport_abs", 0.6))),
 )
 GYM = TaskProfile(
     family="gym", horizon=8, execute=4, max_delay=4, delays=(0, 1, 2, 3, 4), action_noise=0.3, noise_scale=1.0,

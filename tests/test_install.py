@@ -121,7 +121,7 @@ print(json.dumps(out))
 
 def test_the_core_runs_without_any_extra_and_a_missing_extra_says_what_to_install():
     out = json.loads(_run(BLOCKED).splitlines()[-1])
-    assert out["envs"] == 16  # the names of every family, without building one
+    assert out["envs"] == 19  # the names of every family (RoboMimic with its absolute-action tasks), without building one
     assert out["executed"] == [0.5] * 6
     expected = {"kinetix": ("pymunk", "kinetix"), "gym.make": ("pymunk", "kinetix"),
                 "robomimic": ("robosuite", "robomimic"), "hdf5": ("h5py", "robomimic"),

@@ -7,10 +7,14 @@ the missing demos after an interruption. Only successful episodes are kept unles
 ``--keep-failures`` is given. See :mod:`rapac_rl.data.robomimic_hdf5` for the layout.
 ``--save-record`` also writes the file's action record (each demo's seed and actions,
 :mod:`rapac_rl.envs.robomimic.action_record`), and ``--from-record`` rebuilds the file
-from one by replaying it, bit for bit, instead of running the expert.
+from one by replaying it, bit for bit, instead of running the expert; a ``<task>_abs`` task's
+file comes from its delta task's record that way, with the replay's absolute actions
+(:mod:`rapac_rl.envs.robomimic.absolute_actions`).
 
 Example:
     python -m rapac_rl.demos robomimic/can --episodes 200 --out demos/can.hdf5
+    python -m rapac_rl.demos robomimic/square_abs --out data/robomimic/square_abs.hdf5 \\
+        --from-record demo_records/robomimic/square.npz
 
 (``python -m rapac_rl.envs.robomimic.record --task can ...`` is the same command.)
 """
@@ -68,21 +72,27 @@ def record(task: str, episodes: int, out: str | Path, seed: int = 0,
 
 def record_robomimic(args: argparse.Namespace) -> None:
     """Records (or with ``--from-record`` replays) the demos ``args`` (:func:`rapac_rl.cli.demos.parse_args`) ask for."""
-    from rapac_rl.envs.robomimic.tasks import TASKS
+    from rapac_rl.envs.robomimic.tasks import TASK_SPECS, TASKS
 
     task = args.task.partition("/")[2]
     if task not in TASKS:
         raise fail(f"unknown robomimic task {task!r}; expected one of {', '.join(TASKS)}")
+    spec = TASK_SPECS[task]
     if args.from_record:
         from rapac_rl.envs.robomimic.action_record import load_action_record, replay_action_record
 
         _, meta = load_action_record(args.from_record)
-        if meta["task"] != task:
-            raise fail(f"{args.from_record} records {meta['task']!r}, not {task!r}")
+        if meta["task"] != spec.delta_task:
+            raise fail(f"{args.from_record} records {meta['task']!r}, not {spec.delta_task!r}"
+                       + f" (whose record {task!r} replays with absolute actions)" * spec.absolute)
         try:
-            n = replay_action_record(args.from_record, args.out, workers=args.workers, first=args.episodes)
+            n = replay_action_record(args.from_record, args.out, workers=args.workers, first=args.episodes,
+                                     absolute=spec.absolute)
         except RuntimeError as error:
             raise fail(str(error)) from None
+    elif spec.absolute:
+        raise fail(f"the scripted experts act in delta actions: record robomimic/{spec.delta_task} with "
+                   f"--save-record, then replay that record into robomimic/{task} with --from-record")
     else:
         n = record(task, args.episodes or ROBOMIMIC.demos.episodes, args.out, args.seed or 0,
                    bool(args.keep_failures), args.max_attempts)

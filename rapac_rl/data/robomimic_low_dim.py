@@ -66,4 +66,18 @@ def task_of_env(env_name: str) -> str | None:
     return next((task for task, layout in LOW_DIM.items() if layout.env_name == env_name), None)
 
 
-__all__ = ["LOW_DIM", "LowDimLayout", "ROBOT_KEYS", "task_of_env"]
+def absolute_task(task: str) -> str:
+    """The name of ``task`` with absolute actions (``"square"`` -> ``"square_abs"``, robomimic's dataset suffix)."""
+    return f"{task}_abs"
+
+
+def task_of_env_args(env_args: dict) -> str | None:
+    """The task of robomimic env metadata ``env_args``: :func:`task_of_env`'s, its :func:`absolute_task`
+    where its arms' controllers take absolute inputs (``input_type="absolute"``)."""
+    task = task_of_env(env_args.get("env_name", ""))
+    parts = env_args.get("env_kwargs", {}).get("controller_configs", {}).get("body_parts", {})
+    absolute = any(part.get("input_type") == "absolute" for part in parts.values())
+    return None if task is None else absolute_task(task) if absolute else task
+
+
+__all__ = ["LOW_DIM", "LowDimLayout", "ROBOT_KEYS", "absolute_task", "task_of_env", "task_of_env_args"]

@@ -15,14 +15,14 @@ from pathlib import Path
 import torch
 from tensordict import TensorDict
 
-from rapac_rl.data.robomimic_low_dim import task_of_env
+from rapac_rl.data.robomimic_low_dim import task_of_env_args
 
 HDF5_SUFFIXES = (".hdf5", ".h5")
 
 
-def robomimic_task(env_name: str) -> str | None:
-    """``"robomimic/<task>"`` for a robosuite env name (``"PickPlaceCan"`` -> ``"robomimic/can"``), or None."""
-    task = task_of_env(env_name)
+def robomimic_task(env_args: dict) -> str | None:
+    """``"robomimic/<task>"`` for robomimic env metadata (``{"env_name": "PickPlaceCan"}`` -> ``"robomimic/can"``), or None."""
+    task = task_of_env_args(env_args)
     return None if task is None else f"robomimic/{task}"
 
 
@@ -54,7 +54,7 @@ def load_task_demos(path: str | Path, filter_key: str | None = None) -> tuple[Te
     if path.suffix in HDF5_SUFFIXES:
         from rapac_rl.data.robomimic_hdf5 import env_args, load_robomimic_hdf5
 
-        return load_robomimic_hdf5(path, filter_key=filter_key), robomimic_task(env_args(path).get("env_name", ""))
+        return load_robomimic_hdf5(path, filter_key=filter_key), robomimic_task(env_args(path))
     if filter_key is not None:
         raise ValueError(f"filter_key applies to robomimic HDF5 files, not to the folder {path}")
     from rapac_rl.data.demos import load_demos

@@ -46,11 +46,12 @@ def base_job(config: TrainConfig, demos, generator) -> Job:
 def observation_quaternions(task: str) -> tuple[int, ...]:
     """Where ``task``'s observation holds quaternions (its RoboMimic low-dim layout)."""
     from rapac_rl.data.robomimic_low_dim import LOW_DIM
+    from rapac_rl.envs.robomimic.tasks import TASK_SPECS
 
     family, _, name = task.partition("/")
-    if family != "robomimic" or name not in LOW_DIM:
+    if family != "robomimic" or name not in TASK_SPECS:
         raise ValueError(f"--quaternion-features needs a RoboMimic task's observation layout; {task!r} has none")
-    return LOW_DIM[name].quaternions
+    return LOW_DIM[TASK_SPECS[name].delta_task].quaternions
 
 
 def base_actor(data: dict, policy: ChunkGenerator, **keys) -> GeneratorActor:

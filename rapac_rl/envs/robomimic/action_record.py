@@ -32,6 +32,9 @@ import numpy as np
 
 from rapac_rl.atomic_files import atomic_write
 from rapac_rl.data.robomimic_hdf5 import DemoWriter, demo_index
+from rapac_rl.data.robomimic_low_dim import absolute_task
+
+from .tasks import TASK_SPECS
 
 
 def episode_steps(rollout, obs_keys: list[str]) -> dict:
@@ -58,6 +61,9 @@ def save_action_record(hdf5: str | Path, path: str | Path) -> Path:
             raise ValueError(f"{hdf5} does not say which task and construction seed it was recorded "
                              "with (data.attrs 'task', 'seed'): only files of "
                              "python -m rapac_rl.envs.robomimic.record can be kept as action records")
+        if TASK_SPECS[str(data.attrs["task"])].absolute:
+            raise ValueError(f"{hdf5} holds {data.attrs['task']!r}'s absolute actions, replayed from a delta "
+                             "task's record: keep that record, not this file's")
         names = sorted((n for n in data if "num_samples" in data[n].attrs), key=demo_index)
         actions = [data[n]["actions"][:] for n in names]
         for name, a in zip(names, actions):
@@ -92,43 +98,58 @@ def load_action_record(path: str | Path) -> tuple[list[dict[str, Any]], dict]:
 
 
 _worker_env = None
+_worker_absolute = False
 
 
-def _start_worker(task: str, seed: int) -> None:
+def _start_worker(task: str, seed: int, absolute: bool) -> None:
     import torch
 
     from . import RobomimicEnv
 
-    global _worker_env
+    global _worker_env, _worker_absolute
     torch.set_num_threads(1)
     _worker_env = RobomimicEnv(task, seed=seed, terminate_on_success=False, return_state=True)
+    _worker_absolute = absolute
 
 
 def _replay(demo: dict[str, Any]) -> tuple[dict, str, bool]:
-    """One demo replayed in this worker's env: the writer's arrays, the MuJoCo XML and the final success."""
+    """One demo replayed in this worker's env: the writer's arrays, the MuJoCo XML and the final success.
+
+    With the worker's ``absolute``, the arrays' ``actions`` are the absolute actions that set
+    the controllers' goals the recorded delta actions set (:func:`~.absolute_actions.goal_actions`).
+    """
     import torch
     from torchrl.envs.utils import step_mdp
+
+    from .absolute_actions import goal_actions
 
     env = _worker_env
     env.set_seed(demo["seed"])
     td = env.reset()
-    steps = []
+    steps, goals = [], []
     for action in demo["actions"]:
         td["action"] = torch.from_numpy(action)
         td = env.step(td)
         steps.append(td)
+        if _worker_absolute:
+            goals.append(goal_actions(env.suite_env, action))
         td = step_mdp(td, keep_other=True)
     rollout = torch.stack(steps)
     keys = [key for key, _ in env.task_spec.obs_keys]
-    return episode_steps(rollout, keys), env.suite_env.sim.model.get_xml(), env.success()
+    arrays = episode_steps(rollout, keys)
+    if _worker_absolute:
+        arrays["actions"] = np.stack(goals)
+    return arrays, env.suite_env.sim.model.get_xml(), env.success()
 
 
 def replay_action_record(path: str | Path, out: str | Path, workers: int = 1, first: int | None = None,
-                         progress: bool = True) -> int:
+                         progress: bool = True, absolute: bool = False) -> int:
     """Rebuilds the HDF5 demos of action record ``path`` (its ``first`` ones) into ``out``; returns the number of demos.
 
-    A partly written ``out`` (an interrupted replay) is continued. Raises ``RuntimeError``
-    naming the demo whose replayed states or outcome differ from the record's.
+    With ``absolute`` the file is the :func:`~rapac_rl.data.robomimic_low_dim.absolute_task`'s: the same states, and as actions the
+    poses the recorded delta actions made the controllers reach for. A partly written ``out``
+    (an interrupted replay) is continued. Raises ``RuntimeError`` naming the demo whose
+    replayed states or outcome differ from the record's.
     """
     from rapac_rl.progress import progress_bar
 
@@ -138,16 +159,18 @@ def replay_action_record(path: str | Path, out: str | Path, workers: int = 1, fi
     if first is not None and first < len(demos):
         demos = demos[:first]
         meta["next_episode"] = demos[-1]["seed"] - meta["seed"] + 1
-    _, env_args = make_suite_env(meta["task"], seed=meta["seed"])
+    task = absolute_task(meta["task"]) if absolute else meta["task"]
+    _, env_args = make_suite_env(task, seed=meta["seed"])
     Path(out).parent.mkdir(parents=True, exist_ok=True)
     with DemoWriter(out, env_args) as writer:
         done = len(writer)
-        if done and [int(writer.data[n].attrs["seed"]) for n in writer.demos] != [d["seed"] for d in demos[:done]]:
+        if done and ([int(writer.data[n].attrs["seed"]) for n in writer.demos] != [d["seed"] for d in demos[:done]]
+                     or writer.data.attrs.get("task", task) != task):
             raise RuntimeError(f"{out} holds other demos than {path}; write the replay to another file")
         todo = demos[done:]
-        bar = progress_bar(len(demos), f"{meta['task']} replay", initial=done, disable=not progress)
+        bar = progress_bar(len(demos), f"{task} replay", initial=done, disable=not progress)
         with ProcessPoolExecutor(max(1, workers), mp_context=multiprocessing.get_context("spawn"),
-                                 initializer=_start_worker, initargs=(meta["task"], meta["seed"])) as pool:
+                                 initializer=_start_worker, initargs=(meta["task"], meta["seed"], absolute)) as pool:
             for demo, (steps, xml, success) in zip(todo, pool.map(_replay, todo)):
                 if state_digest(steps["states"]) != demo["state_sha256"] or success != demo["success"]:
                     raise RuntimeError(
@@ -157,7 +180,7 @@ def replay_action_record(path: str | Path, out: str | Path, workers: int = 1, fi
                 writer.add(steps, model_file=xml, seed=demo["seed"], success=success)
                 bar.update(1)
         bar.close()
-        write_run_attrs(writer, meta["task"], meta["seed"], meta["next_episode"])
+        write_run_attrs(writer, task, meta["seed"], meta["next_episode"])
         return len(writer)
 
 

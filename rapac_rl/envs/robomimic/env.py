@@ -18,6 +18,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
+from .absolute_actions import suite_action
 from .suite import make_suite_env
 from .tasks import TASK_SPECS
 
@@ -34,7 +35,8 @@ class RobomimicEnv(EnvBase):
     state instead of sampling a new episode, so batched envs can replay recorded states.
 
     Args:
-        task: one of :data:`rapac_rl.envs.robomimic.TASKS`.
+        task: one of :data:`rapac_rl.envs.robomimic.TASKS` (``<task>_abs``: absolute actions,
+            :mod:`rapac_rl.envs.robomimic.absolute_actions`).
         seed: seeds robosuite's generator at construction (see ``set_seed`` for later).
         horizon: steps before truncation (default: the task's 400 / 400 / 700).
         terminate_on_success: end the episode at the first successful step.
@@ -69,8 +71,11 @@ class RobomimicEnv(EnvBase):
         if self.return_state:
             obs["sim_state"] = Unbounded(shape=(self.get_sim_state().size,), dtype=torch.float64)
         self.observation_spec = Composite(obs)
-        self.action_spec = Bounded(-1.0, 1.0, shape=(self.task_spec.action_dim,),
-                                   dtype=torch.float32)
+        if self.task_spec.absolute:  # poses to reach, in the controllers' input frames
+            self.action_spec = Unbounded(shape=(self.task_spec.action_dim,), dtype=torch.float32)
+        else:
+            self.action_spec = Bounded(-1.0, 1.0, shape=(self.task_spec.action_dim,),
+                                       dtype=torch.float32)
         self.reward_spec = Unbounded(shape=(1,), dtype=torch.float32)
         self.done_spec = Composite(done=flag(), terminated=flag(), truncated=flag())
 
@@ -123,7 +128,8 @@ class RobomimicEnv(EnvBase):
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         action = tensordict.get("action").detach().cpu().numpy().astype(np.float64)
-        raw, reward, _, _ = self.suite_env.step(np.clip(action, -1.0, 1.0))
+        action = suite_action(action) if self.task_spec.absolute else np.clip(action, -1.0, 1.0)
+        raw, reward, _, _ = self.suite_env.step(action)
         self._steps += 1
         success = self.success()
         terminated = success and self.terminate_on_success

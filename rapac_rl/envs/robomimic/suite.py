@@ -23,17 +23,20 @@ logging.getLogger("robosuite_logs").setLevel(logging.ERROR)
 ROBOSUITE_ENV_TYPE = 1  # robomimic's EnvType.ROBOSUITE_TYPE, stored in env_args
 
 
-def controller_config(world_frame: bool) -> dict[str, Any]:
-    """robosuite 1.5's BASIC composite controller for Panda (OSC_POSE delta arms).
+def controller_config(world_frame: bool, absolute: bool = False) -> dict[str, Any]:
+    """robosuite 1.5's BASIC composite controller for Panda (OSC_POSE arms, delta inputs).
 
-    With ``world_frame`` every arm reads its delta in the world frame instead of its base
-    frame (``input_ref_frame="world"``), the convention of robomimic's Transport data.
+    With ``world_frame`` every arm reads its input in the world frame instead of its base
+    frame (``input_ref_frame="world"``), the convention of robomimic's Transport data; with
+    ``absolute`` it reads the pose to reach instead of a step (``input_type="absolute"``).
     """
     config = copy.deepcopy(load_composite_controller_config(controller="BASIC", robot="Panda"))
-    if world_frame:
-        for part in config["body_parts"].values():
-            if part.get("type") == "OSC_POSE":
+    for part in config["body_parts"].values():
+        if part.get("type") == "OSC_POSE":
+            if world_frame:
                 part["input_ref_frame"] = "world"
+            if absolute:
+                part["input_type"] = "absolute"
     return config
 
 
@@ -42,7 +45,7 @@ def suite_kwargs(task: str, **overrides: Any) -> dict[str, Any]:
     spec = TASK_SPECS[task]
     kwargs: dict[str, Any] = dict(
         robots=list(spec.robots),
-        controller_configs=controller_config(spec.world_frame),
+        controller_configs=controller_config(spec.world_frame, spec.absolute),
         has_renderer=False,
         has_offscreen_renderer=False,
         use_camera_obs=False,

@@ -18,7 +18,8 @@ rapac_rl.cli.profile TASK lists them); the methods trained and evaluated are the
   EPISODES [demos.episodes]  expert demonstrations   DEMOS [demos.root]
   RECORDS [demo_records]  action records: demos are replayed from RECORDS/<family>/<task>.npz
                       when it exists (EPISODES then defaults to its count); one is written
-                      after recording where there is none
+                      after recording where there is none (a RoboMimic <task>_abs task replays
+                      its delta task's record, with absolute actions, and records none)
   WORKERS [demos.expert_workers, demos.replay_workers]  expert or replay processes
   BASE_STEPS [base.steps]  base optimizer steps     CKPTS [checkpoints]
   BASE_ARGS [none]    more base training flags (the base's recipe is the profile's base.*:
@@ -52,7 +53,7 @@ seeds=("${@:-0}")
 family=${task%%/*} name=${task#*/}
 profile=$(python -m rapac_rl.cli.profile --shell "$task" delays demos.root demos.suffix demos.episodes \
     demos.expert_workers demos.replay_workers sweep.episodes sweep.num_envs sweep.workers sweep.export_to \
-    sweep.base_bar sweep.also base_size methods ablation_methods trained)
+    sweep.base_bar sweep.also base_size methods ablation_methods trained record_task)
 eval "$profile"  # profile_<field>=<value> lines
 read -ra methods <<< "$profile_methods"
 compared=$(IFS=,; echo "${methods[*]}")
@@ -74,7 +75,7 @@ for seed in "${seeds[@]}"; do
 done
 ckpts=${CKPTS:-checkpoints}
 results=${RESULTS:-results/$family}
-record=${RECORDS:-demo_records}/$family/$name.npz
+record=${RECORDS:-demo_records}/$family/$profile_record_task.npz
 demos=${DEMOS:-$profile_demos_root}/$name$profile_demos_suffix
 if [[ -f $record ]]; then
     demo_args=(--from-record "$record" --workers "${WORKERS:-$profile_demos_replay_workers}"

@@ -166,6 +166,14 @@ def pipeline_commands(tmp_path: Path, task: str, **env: str) -> list[list[str]]:
     return [line.split("\x1f")[:-1] for line in log.read_text().splitlines()]
 
 
+def test_pipeline_replays_an_absolute_task_from_its_delta_task_record(tmp_path):
+    (tmp_path / "demo_records" / "robomimic").mkdir(parents=True)
+    (tmp_path / "demo_records" / "robomimic" / "square.npz").touch()
+    commands = pipeline_commands(tmp_path, "robomimic/square_abs", METHODS="naive")
+    assert commands[0] == ["-m", "rapac_rl.demos", "robomimic/square_abs", "--out", "data/robomimic/square_abs.hdf5",
+                           "--from-record", "demo_records/robomimic/square.npz", "--workers", "2"]
+
+
 def test_pipeline_runs_the_registry_methods_with_the_profile_defaults(tmp_path):
     commands = pipeline_commands(tmp_path, "robomimic/can")
     assert commands[0] == ["-m", "rapac_rl.demos", "robomimic/can", "--out", "data/robomimic/can.hdf5",

@@ -9,8 +9,9 @@ A tuple prints space-separated, None as an empty line; ``--shell`` prints
 ``profile_<field>=<value>`` assignments (dots as underscores, values shell-quoted) for
 ``eval``. Besides the profile's fields (``python -m rapac_rl.cli.profile TASK`` lists them
 all with their values): ``methods`` (those compared by default), ``ablation_methods`` (the
-other methods of Table I's rows) and ``trained`` (the methods that train a checkpoint of
-their own).
+other methods of Table I's rows), ``trained`` (the methods that train a checkpoint of
+their own) and ``record_task`` (the task whose action record its demonstrations replay from:
+a RoboMimic ``<task>_abs`` task's delta task, the task itself elsewhere).
 """
 
 from __future__ import annotations
@@ -24,9 +25,19 @@ from rapac_rl.arguments import ArgumentParser, fail
 PROG = "python -m rapac_rl.cli.profile"
 
 
-def method_field(task: str, name: str) -> tuple[str, ...] | None:
-    """The computed fields (``methods``, ``ablation_methods``, ``trained``); None for any other name."""
+def computed_field(task: str, name: str) -> tuple[str, ...] | str | None:
+    """The computed fields (``methods``, ``ablation_methods``, ``trained``, ``record_task``); None for any other name."""
     from rapac_rl.methods import ablation_rows, default_methods, methods_for
+
+    if name == "record_task":
+        family, _, short = task.partition("/")
+        if family == "robomimic":
+            from rapac_rl.envs.robomimic.tasks import TASK_SPECS
+
+            if short not in TASK_SPECS:
+                raise ValueError(f"unknown RoboMimic task {task!r}; expected one of {sorted(TASK_SPECS)}")
+            return TASK_SPECS[short].delta_task
+        return short
 
     if name == "methods":
         return tuple(default_methods(task))
@@ -56,11 +67,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("fields", nargs="*", help="dotted field names (default: every field, as name=value)")
     parser.add_argument("--shell", action="store_true", help="print profile_<field>=<value> assignments")
     args = parser.parse_args(argv)
-    names = args.fields or [*field_names(), "methods", "ablation_methods", "trained"]
+    names = args.fields or [*field_names(), "methods", "ablation_methods", "trained", "record_task"]
     lines = []
     for name in names:
         try:
-            computed = method_field(args.task, name)
+            computed = computed_field(args.task, name)
             value = computed if computed is not None else profile_field(args.task, name)
         except ValueError as error:
             if args.fields:

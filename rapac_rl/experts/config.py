@@ -106,6 +106,9 @@ LEVEL_CONFIGS: dict[str, ExpertConfig] = {
                                  CostConfig(goal_speed=2.0, via=(3.16, 2.0))),
     # under Kinetix's gravity (-9.81) tilt 0.5 kept the body up but rarely reached the goal (0 of 47); 4.0: 30 of 30
     "h17_unicycle": ExpertConfig(cost=CostConfig(tilt=4.0)),
+    # with its arm's motor at the reference's strength (port fix 8, 4.5 times weaker than before) 64
+    # samples caught in 0.67 of 24 episodes, 256 in 0.92 (results/kinetix_experts_p6_catcher/)
+    "catcher_v3": ExpertConfig(PlannerConfig(samples=256)),
     # the goal is reached on the second bounce, over 2 s after the first one
     "trampoline": ExpertConfig(PlannerConfig(horizon=96)),
 }

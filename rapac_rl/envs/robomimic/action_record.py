@@ -146,9 +146,10 @@ def replay_action_record(path: str | Path, out: str | Path, workers: int = 1, fi
                          progress: bool = True, absolute: bool = False) -> int:
     """Rebuilds the HDF5 demos of action record ``path`` (its ``first`` ones) into ``out``; returns the number of demos.
 
-    With ``absolute`` the file is the :func:`~rapac_rl.data.robomimic_low_dim.absolute_task`'s: the same states, and as actions the
-    poses the recorded delta actions made the controllers reach for. A partly written ``out``
-    (an interrupted replay) is continued. Raises ``RuntimeError`` naming the demo whose
+    With ``absolute`` the file is that of the record's task with absolute actions
+    (:func:`~rapac_rl.data.robomimic_low_dim.absolute_task`): the same states, and as actions
+    the poses the recorded delta actions made the controllers reach for. A partly written
+    ``out`` (an interrupted replay) is continued. Raises ``RuntimeError`` naming the demo whose
     replayed states or outcome differ from the record's.
     """
     from rapac_rl.progress import progress_bar

@@ -83,8 +83,8 @@ def record_robomimic(args: argparse.Namespace) -> None:
 
         _, meta = load_action_record(args.from_record)
         if meta["task"] != spec.delta_task:
-            raise fail(f"{args.from_record} records {meta['task']!r}, not {spec.delta_task!r}"
-                       + f" (whose record {task!r} replays with absolute actions)" * spec.absolute)
+            replays = f" (whose record {task!r} replays with absolute actions)" if spec.absolute else ""
+            raise fail(f"{args.from_record} records {meta['task']!r}, not {spec.delta_task!r}{replays}")
         try:
             n = replay_action_record(args.from_record, args.out, workers=args.workers, first=args.episodes,
                                      absolute=spec.absolute)

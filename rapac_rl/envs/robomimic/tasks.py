@@ -19,6 +19,8 @@ from dataclasses import dataclass
 
 from rapac_rl.data.robomimic_low_dim import LOW_DIM, absolute_task
 
+from .absolute_actions import ARM_ACTION
+
 
 @dataclass(frozen=True)
 class TaskSpec:
@@ -48,7 +50,7 @@ class TaskSpec:
 
     @property
     def action_dim(self) -> int:
-        return (10 if self.absolute else 7) * len(self.robots)
+        return (ARM_ACTION if self.absolute else 7) * len(self.robots)
 
 
 def _spec(task: str, horizon: int, world_frame: bool = False) -> TaskSpec:

@@ -102,6 +102,8 @@ class TaskProfile:
     """The cumulative rows of the paper's Table I: (row label, method)."""
     base_size: tuple[tuple[str, str], ...] = ()
     """Per task, the base's model size (``--size``) where it is not ``"cpu"``."""
+    base_steps: tuple[tuple[str, int], ...] = ()
+    """Per task, the base's optimizer steps where they are not ``base.steps``."""
     quaternion_features: bool = False
     """The base encodes the observation's quaternions sign-free (:func:`~rapac_rl.policies.normalizer.rotation_6d`)."""
     demos: DemoSource | None = None
@@ -117,6 +119,10 @@ class TaskProfile:
     def base_size_for(self, task: str) -> str:
         """The model size of ``task``'s base."""
         return dict(self.base_size).get(task, "cpu")
+
+    def base_steps_for(self, task: str) -> int:
+        """The optimizer steps of ``task``'s base."""
+        return dict(self.base_steps).get(task, self.base.steps)
 
     def demonstrator_for(self, task: str) -> str:
         """``"teacher"`` or ``"expert"``: whose episodes ``task``'s bases clone."""
@@ -165,6 +171,9 @@ ROBOMIMIC = TaskProfile(
     # robosuite's quaternions have w >= 0, so the nut's (w near 0) flips sign between steps: Square's base
     # fits its demonstrations only sign-free (docs/results/robomimic.md, "Square's base")
     quaternion_features=True,
+    # 10,000 steps' cosine leaves Square's absolute-action base at 0.42 of 50, where steps 11,000 and 12,000 of
+    # 30,000 reach 0.94 (docs/results/robomimic.md, "Square with absolute actions")
+    base_steps=(("robomimic/square_abs", 30_000),),
     demos=DemoSource(root="data/robomimic", suffix=".hdf5", episodes=200, expert_workers=None, replay_workers=2),
     sweep=Sweep(episodes=50, num_envs=5, workers=2, export_to="pretrained",
                 base_bar=(("robomimic/can", 0.8), ("robomimic/square", 0.8), ("robomimic/transport", 0.6),
@@ -191,7 +200,8 @@ def profile(task: str) -> TaskProfile:
 def profile_field(task: str, name: str) -> object:
     """A field of ``task``'s profile by its dotted name (``"base.lr"``, ``"sweep.episodes"``);
     the per-task fields are the task's own value: ``"sweep.base_bar"`` its bar (None where it has
-    none), ``"base_size"`` its base's size, ``"demonstrator"`` whose episodes its bases clone."""
+    none), ``"base_size"`` its base's size, ``"base.steps"`` its base's optimizer steps,
+    ``"demonstrator"`` whose episodes its bases clone."""
     value: object = profile(task)
     parts = name.split(".")
     for depth, part in enumerate(parts):
@@ -201,7 +211,7 @@ def profile_field(task: str, name: str) -> object:
             raise ValueError(f"no profile field {name!r}; fields: {', '.join(field_names())}")
         value = getattr(value, part)
     per_task = {"sweep.base_bar": lambda p: p.sweep.base_bar_for(task), "base_size": lambda p: p.base_size_for(task),
-               "demonstrator": lambda p: p.demonstrator_for(task)}
+                "base.steps": lambda p: p.base_steps_for(task), "demonstrator": lambda p: p.demonstrator_for(task)}
     return per_task[name](profile(task)) if name in per_task else value
 
 

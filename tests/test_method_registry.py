@@ -240,6 +240,17 @@ def test_a_task_profile_base_size_reaches_train_and_the_pipeline(tmp_path, monke
     assert (base_size("profile"), base_size("override", SIZE="medium")) == ("cpu", "medium")
 
 
+def test_a_task_profile_base_steps_reach_train_and_the_profile_command():
+    from rapac_rl.profiles import ROBOMIMIC, profile_field
+
+    square_abs, square = ("--task", "robomimic/square_abs"), ("--task", "robomimic/square")
+    assert dict(ROBOMIMIC.base_steps)["robomimic/square_abs"] != ROBOMIMIC.base.steps
+    assert resolved("base", *square_abs).steps == profile_field("robomimic/square_abs", "base.steps") == 30_000
+    assert resolved("base", *square).steps == profile_field("robomimic/square", "base.steps") == ROBOMIMIC.base.steps
+    assert resolved("base", *square_abs, "--steps", "7").steps == 7
+    assert resolved("rapac", *square_abs, "--base", "b.pt").steps == ROBOMIMIC.pathway.steps  # a pathway's own recipe
+
+
 @pytest.fixture
 def toy_methods():
     """Registers, for one test, a copy of A2C2 under another name and checkpoint kind, and an RTC variant."""

@@ -110,6 +110,7 @@ def family_defaults() -> str:
             lines += [f"  {p.family}: --policy {p.base_policy} --horizon {p.horizon} --max-delay {p.max_delay} "
                       f"--noise-scale {p.noise_scale:g} (a2c2)",
                       f"    base:     {recipe(p.base)}", f"    pathways: {recipe(p.pathway)}"]
+            lines += [f"    base of {task}: --steps {steps}" for task, steps in p.base_steps]
     return "\n".join(lines)
 
 
@@ -231,6 +232,8 @@ def resolve_config(args: argparse.Namespace) -> TrainConfig:
                 **{f.name: getattr(recipe, f.name) for f in fields(recipe)},
                 "noise_scale": family.noise_scale if "noise_scale" in training.options else None,
                 "quaternion_features": family.quaternion_features if "quaternion_features" in training.options else None}
+    if not training.needs_base:
+        defaults["steps"] = family.base_steps_for(args.task)
     given = {f.name: getattr(args, f.name) for f in fields(TrainConfig) if f.name not in ("method", "variant")}
     resolved = {k: defaults[k] if v is None and k in defaults else v for k, v in given.items()}
     if resolved["min_delay"]:

@@ -172,8 +172,9 @@ ROBOMIMIC = TaskProfile(
     # fits its demonstrations only sign-free (docs/results/robomimic.md, "Square's base")
     quaternion_features=True,
     # 10,000 steps' cosine leaves Square's absolute-action base at 0.42 of 50, where steps 11,000 and 12,000 of
-    # 30,000 reach 0.94 (docs/results/robomimic.md, "Square with absolute actions")
-    base_steps=(("robomimic/square_abs", 30_000),),
+    # 30,000 reach 0.94 (docs/results/robomimic.md, "Square with absolute actions"); Transport's has 2.2 times
+    # Square's samples and reaches 0.64 only at step 20,000 of 30,000 ("Transport with absolute actions")
+    base_steps=(("robomimic/square_abs", 30_000), ("robomimic/transport_abs", 30_000)),
     demos=DemoSource(root="data/robomimic", suffix=".hdf5", episodes=200, expert_workers=None, replay_workers=2),
     sweep=Sweep(episodes=50, num_envs=5, workers=2, export_to="pretrained",
                 base_bar=(("robomimic/can", 0.8), ("robomimic/square", 0.8), ("robomimic/transport", 0.6),

@@ -1,7 +1,7 @@
 """How well a RoboMimic base fits its own demonstrations where grasps are decided.
 
-    python scripts/base_fit.py --task robomimic/square --demos data/robomimic/square.hdf5 \
-        --checkpoint pretrained/robomimic_square/seed0/base/final.pt
+    python scripts/base_fit.py --task robomimic/square_abs --demos data/robomimic/square_abs.hdf5 \
+        --checkpoint pretrained/robomimic_square_abs/seed0/base/final.pt
 
 Prints, on the demonstrations the base was trained on:
 

@@ -1,6 +1,6 @@
 """How far a Transport base gets: the first step each stage of the task is reached.
 
-    python scripts/transport_milestones.py --checkpoint pretrained/robomimic_transport/seed0/base/final.pt
+    python scripts/transport_milestones.py --checkpoint pretrained/robomimic_transport_abs/seed0/base/final.pt
     python scripts/transport_milestones.py --expert
 
 Rolls out a RoboMimic Transport base delay-free (each chunk sampled from the last

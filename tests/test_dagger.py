@@ -13,7 +13,6 @@ import rapac_rl.cli.demos as demos
 from rapac_rl.data import load_demos, read_metadata
 from rapac_rl.data.demos import write_metadata
 from rapac_rl.data.task_demos import load_task_demos
-from rapac_rl.policies import FlowMixerConfig, FlowPolicy, save_checkpoint
 from rapac_rl.policies.checkpoint import file_hash
 
 TASK = "kinetix/cartpole_thrust"
@@ -22,11 +21,8 @@ ARGS = [TASK, "--chunk", "1", *EXPERT]
 
 
 @pytest.fixture(scope="module")
-def learner(tmp_path_factory):
-    torch.manual_seed(0)
-    policy = FlowPolicy(FlowMixerConfig(obs_dim=108, action_dim=6))
-    path = tmp_path_factory.mktemp("learner") / "base.pt"
-    return save_checkpoint(path, kind="base", task=TASK, spec=policy.spec(), state=policy.state_dict())
+def learner(untrained_cartpole_base):
+    return untrained_cartpole_base
 
 
 @pytest.fixture(scope="module")

@@ -8,18 +8,14 @@ from tensordict import TensorDict
 
 import rapac_rl.cli.demos as demos
 from rapac_rl.data import load_demos, read_metadata
-from rapac_rl.policies import FlowMixerConfig, FlowPolicy, save_checkpoint
 from rapac_rl.policies.checkpoint import file_hash
 
 TASK = "kinetix/cartpole_thrust"
 
 
 @pytest.fixture(scope="module")
-def teacher(tmp_path_factory):
-    torch.manual_seed(0)
-    policy = FlowPolicy(FlowMixerConfig(obs_dim=108, action_dim=6))
-    path = tmp_path_factory.mktemp("teacher") / "base.pt"
-    return save_checkpoint(path, kind="base", task=TASK, spec=policy.spec(), state=policy.state_dict())
+def teacher(untrained_cartpole_base):
+    return untrained_cartpole_base
 
 
 @pytest.fixture(scope="module")

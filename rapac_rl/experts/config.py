@@ -109,6 +109,9 @@ LEVEL_CONFIGS: dict[str, ExpertConfig] = {
     # with its arm's motor at the reference's strength (port fix 8, 4.5 times weaker than before) 64
     # samples caught in 0.67 of 24 episodes, 256 in 0.92 (results/kinetix_experts_p6_catcher/)
     "catcher_v3": ExpertConfig(PlannerConfig(samples=256)),
+    # 256 samples cut the label noise of the expert's action at a state by a third (0.200 -> 0.133 from its warm
+    # start, 0.298 -> 0.200 cold; results/kinetix_label_spread/mjc_half_cheetah*.json): its 64-sample clones failed
+    "mjc_half_cheetah": ExpertConfig(PlannerConfig(samples=256)),
     # the goal is reached on the second bounce, over 2 s after the first one
     "trampoline": ExpertConfig(PlannerConfig(horizon=96)),
 }

@@ -50,6 +50,21 @@ def test_episodes_are_reproducible_from_their_seed():
     np.testing.assert_array_equal(first.records["action"], again.records["action"])
 
 
+def test_a_from_state_plan_depends_on_the_state_alone():
+    env, expert = small_expert("hard_lunar_lander", samples=8, horizon=8, from_state=True)
+    env.reset()
+    first = expert.plan(0, shift=0)
+    expert.rng = np.random.default_rng(123)  # another sampling stream and the first plan as warm start
+    np.testing.assert_array_equal(expert.plan(0, shift=1), first)
+    _, fresh = small_expert("hard_lunar_lander", seed=7, samples=8, horizon=8, from_state=True)
+    np.testing.assert_array_equal(fresh.plan(0, state=env.get_physics_state([0])[0]), first)
+    env.step(env.reset().set("action", torch.full((1, 6), 0.5)))
+    assert not np.array_equal(expert.plan(0, shift=1), first)  # another state, another plan
+    # off, it is left out of the recorded config, so older records' configs still compare equal
+    assert "from_state" not in expert_config("hard_lunar_lander").to_dict()["planner"]
+    assert expert.config.to_dict()["planner"]["from_state"] is True
+
+
 def test_a_warm_start_handed_to_another_planner_gives_the_same_plan():
     env, expert = small_expert("hard_lunar_lander", samples=8, horizon=8)
     env.reset()

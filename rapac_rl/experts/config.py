@@ -28,6 +28,11 @@ class PlannerConfig:
         temperature: softmin temperature as a fraction of (median - min) cost.
         initial_action: the nominal action [6] before the first plan (e.g. hover thrust,
             or a gripper closed on the green body).
+        from_state: every plan starts from ``initial_action`` instead of the previous plan and
+            draws the same noise, so the planned action is a deterministic function of the state
+            alone, as a base's is (its demonstrations' labels then carry no sampling noise and no
+            history). Left out of :meth:`ExpertConfig.to_dict` when off, so that the configs
+            recorded before it existed stay equal.
     """
 
     samples: int = 64
@@ -37,6 +42,7 @@ class PlannerConfig:
     sigma: float = 0.5
     temperature: float = 0.1
     initial_action: tuple[float, ...] = (0.0,) * 6
+    from_state: bool = False
 
 
 @dataclass(frozen=True)
@@ -81,10 +87,12 @@ class ExpertConfig:
     def to_dict(self) -> dict:
         """Plain JSON data (lists, not tuples), equal to itself after a JSON round trip.
 
-        Optional cost terms that are off (``None``) are left out.
+        Optional cost terms that are off (``None``) and ``from_state`` when off are left out.
         """
         data = json.loads(json.dumps(asdict(self)))
         data["cost"] = {k: v for k, v in data["cost"].items() if v is not None}
+        if not self.planner.from_state:
+            del data["planner"]["from_state"]
         return data
 
 

@@ -51,6 +51,10 @@ class MPPIExpert:
         self._low = np.asarray([-1.0] * len(self.motor_entries) + [0.0] * len(self.thrust_entries))
         self._knots = -(-p.horizon // p.hold)
         self.rng = np.random.default_rng(seed)
+        # from_state: one fixed draw for every plan, so that a plan depends on the state alone
+        self._common_noise = (np.random.default_rng(0).normal(0.0, p.sigma, (p.iterations, p.samples, self._knots,
+                                                                             len(self.entries)))
+                              if p.from_state else None)
         self._nominal = np.zeros((env.batch_size[0], p.horizon, len(self.entries)))
         self._started = np.zeros(env.batch_size[0], dtype=bool)
         self.reset()
@@ -103,7 +107,9 @@ class MPPIExpert:
         """
         p = self.config.planner
         nominal = self._nominal[env_index]
-        if shift:
+        if p.from_state:
+            nominal = np.broadcast_to(np.asarray(p.initial_action)[self.entries], nominal.shape)
+        elif shift:
             nominal = np.concatenate([nominal[shift:], np.repeat(nominal[-1:], shift, axis=0)])
         if committed is not None and len(committed):
             nominal = nominal.copy()
@@ -111,20 +117,23 @@ class MPPIExpert:
         fixed = 0 if committed is None else len(committed)
         if state is None:
             state = self.env.get_physics_state([env_index])[0]
-        for _ in range(p.iterations):
-            nominal = self._improve(state, nominal, fixed)
+        for i in range(p.iterations):
+            nominal = self._improve(state, nominal, fixed, None if self._common_noise is None else self._common_noise[i])
         self._nominal[env_index] = nominal
         self._started[env_index] = True
         chunk = np.zeros((p.horizon, ACTION_DIM))
         chunk[:, self.entries] = nominal
         return chunk
 
-    def _improve(self, state: np.ndarray, nominal: np.ndarray, fixed: int) -> np.ndarray:
-        """One MPPI update of ``nominal`` [H, A] from ``state`` [D, 6]."""
+    def _improve(self, state: np.ndarray, nominal: np.ndarray, fixed: int,
+                 knot_noise: np.ndarray | None = None) -> np.ndarray:
+        """One MPPI update of ``nominal`` [H, A] from ``state`` [D, 6], with ``knot_noise`` [K, knots, A]
+        or a fresh draw."""
         p = self.config.planner
         k, h = p.samples, p.horizon
-        noise = self.rng.normal(0.0, p.sigma, size=(k, self._knots, len(self.entries)))
-        noise = np.repeat(noise, p.hold, axis=1)[:, :h]
+        if knot_noise is None:
+            knot_noise = self.rng.normal(0.0, p.sigma, size=(k, self._knots, len(self.entries)))
+        noise = np.repeat(knot_noise, p.hold, axis=1)[:, :h]
         noise[0] = 0.0  # sample 0 re-evaluates the nominal itself
         noise[:, :fixed] = 0.0
         actions = np.clip(nominal[None] + noise, self._low, 1.0)

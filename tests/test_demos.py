@@ -164,6 +164,25 @@ def test_an_open_loop_expert_records_whole_plans_and_replays_bit_for_bit(tmp_pat
         demos.main(ARGS + ["--episodes", "3", "--out", str(tmp_path / "open4"), "--iterations", "3"])
 
 
+def test_a_from_state_expert_labels_a_state_the_same_way_every_time(tmp_path):
+    from rapac_rl.data.demo_records import load_record
+
+    demos.main(ARGS + ["--episodes", "2", "--out", str(tmp_path / "fs"), "--from-state",
+                       "--save-record", str(tmp_path / "fs.npz")])
+    data, meta = load_demos(tmp_path / "fs")
+    assert meta["expert"]["config"]["planner"]["from_state"] is True
+    # both episodes start from the level's fixed initial state: the same first label, though their samples differ
+    starts = torch.nonzero(torch.diff(data["episode"], prepend=torch.tensor([-1]))).flatten()
+    assert torch.equal(data["planned_action"][starts[0]], data["planned_action"][starts[1]])
+    demos.main(["kinetix/cartpole_thrust", "--out", str(tmp_path / "replayed"), "--from-record", str(tmp_path / "fs.npz")])
+    replayed = load_demos(tmp_path / "replayed")[0]
+    for key in data.keys():
+        assert torch.equal(data[key], replayed[key]), key
+    assert load_record(tmp_path / "fs.npz")[1]["expert"]["config"]["planner"]["from_state"] is True
+    with pytest.raises(SystemExit, match="another level, seed, expert"):
+        demos.main(ARGS + ["--episodes", "3", "--out", str(tmp_path / "fs")])
+
+
 def test_action_record_refuses_another_level_and_a_diverged_replay(tmp_path):
     import json
 

@@ -25,7 +25,8 @@ from rapac_rl.arguments import ArgumentParser, non_negative_float, non_negative_
 PROG = "python -m rapac_rl.demos"
 
 RECORDERS = {
-    "kinetix": ("rapac_rl.cli.kinetix_demos", "record_kinetix", ("chunk", "samples", "horizon", "iterations", "replan_every",
+    "kinetix": ("rapac_rl.cli.kinetix_demos", "record_kinetix", ("chunk", "samples", "horizon", "iterations", "from_state",
+                                                          "replan_every",
                                                           "action_noise", "dagger", "teacher",
                                                           "teacher_noise_scale", "teacher_execute")),
     "robomimic": ("rapac_rl.cli.robomimic_demos", "record_robomimic", ("keep_failures", "max_attempts")),
@@ -61,6 +62,9 @@ def build_parser(prog: str = PROG) -> argparse.ArgumentParser:
     kinetix.add_argument("--samples", type=int, help="override the planner's sample count")
     kinetix.add_argument("--horizon", type=int, help="override the planning horizon")
     kinetix.add_argument("--iterations", type=positive_int, help="override the planner's iterations per plan")
+    kinetix.add_argument("--from-state", action="store_true", default=None,
+                         help="plan every step from the initial plan with one fixed noise draw, so that every "
+                         "label is a function of the state alone (PlannerConfig.from_state)")
     kinetix.add_argument("--replan-every", type=positive_int, metavar="K",
                          help="plan every K steps and run each plan's first K actions open loop, as a chunk "
                          "policy executing K actions per chunk does (default: 1, re-plan every step); "

@@ -144,7 +144,8 @@ def teacher_entry(args: argparse.Namespace, level: str) -> dict | None:
         if given:
             raise fail(f"--{given[0].replace('_', '-')} applies to --teacher runs only")
         return None
-    given = [o for o in ("samples", "horizon", "iterations", "replan_every", "dagger") if getattr(args, o) is not None]
+    given = [o for o in ("samples", "horizon", "iterations", "from_state", "replan_every", "dagger")
+             if getattr(args, o) is not None]
     if given:
         raise fail(f"--teacher records a base's own episodes; it does not combine with --{given[0].replace('_', '-')}")
     return {"name": "teacher", **check_base(args.teacher, level, "--teacher"),
@@ -176,7 +177,7 @@ def record_kinetix(args: argparse.Namespace) -> None:
     level = args.task.partition("/")[2]
     if level not in LEVELS:
         raise fail(f"unknown level {level!r}; expected one of {LEVELS}")
-    overrides = {k: getattr(args, k) for k in ("samples", "horizon", "iterations") if getattr(args, k)}
+    overrides = {k: getattr(args, k) for k in ("samples", "horizon", "iterations", "from_state") if getattr(args, k)}
     expert = teacher_entry(args, level) or {"name": "mppi", "config": expert_config(level, **overrides).to_dict()}
     if (args.replan_every or 1) > 1:  # left out at 1, so that older records' experts still compare equal
         expert["replan_every"] = args.replan_every

@@ -26,8 +26,7 @@ PROG = "python -m rapac_rl.demos"
 
 RECORDERS = {
     "kinetix": ("rapac_rl.cli.kinetix_demos", "record_kinetix", ("chunk", "samples", "horizon", "iterations", "from_state",
-                                                          "replan_every",
-                                                          "action_noise", "dagger", "teacher",
+                                                          "replan_every", "action_noise", "dagger", "teacher",
                                                           "teacher_noise_scale", "teacher_execute")),
     "robomimic": ("rapac_rl.cli.robomimic_demos", "record_robomimic", ("keep_failures", "max_attempts")),
 }

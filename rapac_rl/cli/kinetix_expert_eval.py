@@ -64,7 +64,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--samples", type=int, help="override the planner's sample count")
     parser.add_argument("--horizon", type=int, help="override the planning horizon")
     parser.add_argument("--iterations", type=int, help="override MPPI iterations per call")
-    parser.add_argument("--from-state", action="store_true",
+    parser.add_argument("--from-state", action="store_true", default=None,
                         help="plan every step from the initial plan with the same noise draws: the action a "
                              "function of the state alone (PlannerConfig.from_state)")
     parser.add_argument("--table", action="store_true", help="only print the table of --out")
@@ -130,10 +130,8 @@ def evaluate(args: argparse.Namespace) -> dict:
     torch.set_num_threads(1)
     path = args.out / "results.json"
     results = json.loads(path.read_text()) if path.exists() else {}
-    overrides = {k: getattr(args, k) for k in ("samples", "horizon", "iterations")
+    overrides = {k: getattr(args, k) for k in ("samples", "horizon", "iterations", "from_state")
                  if getattr(args, k) is not None}
-    if args.from_state:
-        overrides["from_state"] = True
     for level in args.levels:
         config = expert_config(level, **overrides)
         entry = results.setdefault(level, {"config": config.to_dict(), "modes": {}})
